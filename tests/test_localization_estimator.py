@@ -14,6 +14,7 @@ from firmware_py.localization import (
     MarkerMap,
     search_pan_angle,
 )
+from firmware_py.localization.detector import TagPose
 from firmware_py.localization.geometry import PAN_LIMIT_RAD, wrap_angle
 from firmware_py.localization.synthetic import camera_pose_world, tag_pose_in_camera
 
@@ -40,7 +41,7 @@ def seen(tag_id, head_xy, head_yaw, pan, marker=None, margin=50.0, height=GEOM.c
     obj = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]])
     px, _ = cv2.projectPoints(obj, cv2.Rodrigues(r)[0], t, K.matrix, None)
     px = px.reshape(4, 2)
-    return Detection(m.id, "tag36h11", px, px.mean(axis=0), np.eye(3), r, t, 0.0, margin, 0, SIZE_M)
+    return Detection(m.id, "tag36h11", px, px.mean(axis=0), np.eye(3), margin, 0, SIZE_M, pose=TagPose(r, t, 0.0))
 
 
 def est():
@@ -52,7 +53,7 @@ def test_single_marker_pose():
     e = est()
     p = e.update([seen(0, (0.2, 0.5), 1.2, 0.3)], 0.3, stamp_s=1.0)
     assert p is not None and p.marker_id == 0
-    assert (p.x_m, p.y_m, p.yaw_rad) == pytest.approx((0.2, 0.5, 1.2), abs=1e-9)
+    assert (p.x_m, p.y_m, p.yaw_rad) == pytest.approx((0.2, 0.5, 1.2), abs=1e-4)
     assert e.marker_id == 0
 
 
@@ -90,7 +91,7 @@ def test_keeps_current_marker_while_visible_and_in_range():
     assert dets[0].area_px > dets[1].area_px
     p = e.update(dets, 0.0, 1.1)
     assert p.marker_id == 0
-    assert (p.x_m, p.y_m) == pytest.approx(head, abs=1e-9)
+    assert (p.x_m, p.y_m) == pytest.approx(head, abs=1e-4)
 
 
 def test_switches_when_current_marker_needs_too_much_pan():
@@ -102,8 +103,8 @@ def test_switches_when_current_marker_needs_too_much_pan():
     dets = [seen(0, head, -0.8, 2.0), seen(2, head, -0.8, 2.0)]
     p = e.update(dets, 2.0, 1.1)
     assert p.marker_id == 2
-    assert p.yaw_rad == pytest.approx(-0.8, abs=1e-9)
-    assert e.pan_command(p.yaw_rad) == pytest.approx(0.8, abs=1e-9)
+    assert p.yaw_rad == pytest.approx(-0.8, abs=1e-4)
+    assert e.pan_command(p.yaw_rad) == pytest.approx(0.8, abs=1e-4)
 
 
 def test_out_of_range_marker_still_used_when_alone():
@@ -129,7 +130,7 @@ def test_pan_command_for_chosen_marker():
     e = est()
     assert e.pan_command(0.0) is None
     p = e.update([seen(0, (0.0, 1.0), 1.3, 0.2)], 0.2, 1.0)
-    assert e.pan_command(p.yaw_rad) == pytest.approx(math.pi / 2 - 1.3, abs=1e-9)
+    assert e.pan_command(p.yaw_rad) == pytest.approx(math.pi / 2 - 1.3, abs=1e-4)
     assert e.pan_command(-math.pi / 2 + 0.1) == pytest.approx(PAN_LIMIT_RAD)  # π − 0.1 → clamped to +140°
     # β − θ_head wraps to −π + 0.1: still behind, so the pan waits at the limit it is at, not swinging round
     assert e.pan_command(-math.pi / 2 - 0.1) == pytest.approx(PAN_LIMIT_RAD)

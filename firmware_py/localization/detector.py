@@ -13,10 +13,11 @@ ROI path: the crop around the last (or predicted) corners is aligned to the dete
 the crop are the very ones the full frame would give; the margin keeps the tag clear of the crop's edge
 tiles. At the same decimation the corners match the full-frame ones to ≤ 0.06 px (measured); a near tag
 searched at a coarser decimation differs by ≤ 0.35 px, and is as close to the true corners (≈ 0.2 px).
-The pose is computed with the principal point moved into the crop.
+Corners are shifted back into full-frame pixels, and a tag's pose is solved from them only when asked.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -27,19 +28,65 @@ from .geometry import camera_in_tag_m, distance_m, theta_ac_rad
 from .intrinsics import CameraIntrinsics
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True)
+class TagPose:
+    R: np.ndarray  # (3, 3) tag → camera
+    t: np.ndarray  # (3,) tag centre in the camera frame, m
+    err: float  # IPPE: RMS corner reprojection error (px); pupil-apriltags: its object-space error
+
+
+# the tag's corners in its own frame (geometry.py), in the detector's corner order: what IPPE_SQUARE expects
+_UNIT_SQUARE = np.array([[-0.5, 0.5, 0.0], [0.5, 0.5, 0.0], [0.5, -0.5, 0.0], [-0.5, -0.5, 0.0]])
+
+
+def solve_tag_pose(corners_px: np.ndarray, camera_k: tuple[float, float, float, float],
+                   tag_size_m: float) -> TagPose:
+    """The tag's 6-DOF pose from its four corners (OpenCV's IPPE for squares: both minima, the better one).
+
+    ~20 µs, against ~0.4 ms for pupil-apriltags' own estimate_tag_pose per tag; the two agree to 0.04° and
+    0.01 % of the range (measured on rendered frames) except where a tag seen square-on is ambiguous and each
+    picks a different one of the two minima — the level solver is started from both anyway.
+    """
+    fx, fy, cx, cy = camera_k
+    k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    img = np.ascontiguousarray(corners_px, dtype=np.float64).reshape(4, 1, 2)
+    _, rvecs, tvecs, errs = cv2.solvePnPGeneric(_UNIT_SQUARE * tag_size_m, img, k, None,
+                                                flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    r, _ = cv2.Rodrigues(rvecs[0])
+    return TagPose(r, tvecs[0].ravel(), float(np.ravel(errs)[0]))
+
+
+@dataclass(eq=False)
 class Detection:
+    """One decoded tag. Its 6-DOF pose is pupil-apriltags' when the detector was asked to estimate it, else
+    solved from the corners on first use (most tags of a frame in the loop never need it: the level solver
+    uses their corners)."""
+
     id: int
     family: str
     corners_px: np.ndarray  # (4, 2), order in geometry.py; OpenCV convention (pixel centres at integers)
     center_px: np.ndarray  # (2,), same convention
-    homography: np.ndarray  # (3, 3) tag square [−1, 1]² → full-frame pixels
-    pose_R: np.ndarray  # (3, 3) tag → camera
-    pose_t: np.ndarray  # (3,) tag centre in the camera frame, m
-    pose_err: float  # pupil-apriltags' object-space error of the pose
+    homography: np.ndarray  # (3, 3) tag square [−1, 1]² → full-frame pixels (as detected, before `upright`)
     decision_margin: float
     hamming: int
     tag_size_m: float
+    camera_k: tuple[float, float, float, float] | None = None  # (fx, fy, cx, cy) the corners are in
+    pose: TagPose | None = None  # solved lazily from corners_px and camera_k when None
+
+    def solved_pose(self) -> TagPose:
+        if self.pose is None:
+            if self.camera_k is None:
+                raise ValueError(f"tag {self.id}: no pose given and no camera_k to solve one")
+            self.pose = solve_tag_pose(self.corners_px, self.camera_k, self.tag_size_m)
+        return self.pose
+
+    @property
+    def pose_R(self) -> np.ndarray:
+        return self.solved_pose().R
+
+    @property
+    def pose_t(self) -> np.ndarray:
+        return self.solved_pose().t
 
     @property
     def area_px(self) -> float:
@@ -73,8 +120,22 @@ def edge_clearance_px(corners_px: np.ndarray, min_px: float = _CROP_EDGE_PX) -> 
     for tag36h11's 8-bit black square) is the widest such mistake, and a whole tag's white quiet zone is at
     least that wide anyway.
     """
+    lo, hi = corner_bounds(corners_px)
+    return max(min_px, max(hi[0] - lo[0], hi[1] - lo[1]) / 8.0)
+
+
+def corner_bounds(corners_px: np.ndarray) -> tuple[list[float], list[float]]:
+    """([x_min, y_min], [x_max, y_max]) as Python floats: the crop arithmetic on them is scalar, and scalar
+    numpy calls cost microseconds each, which added up to a tenth of a millisecond a frame."""
     c = np.asarray(corners_px, dtype=float).reshape(-1, 2)
-    return max(min_px, float(np.max(np.ptp(c, axis=0))) / 8.0)
+    return c.min(axis=0).tolist(), c.max(axis=0).tolist()
+
+
+def _inside(corners_px: np.ndarray, width: int, height: int) -> bool:
+    """Wholly in a width × height image, clear of its edges by edge_clearance_px."""
+    (x0, y0), (x1, y1) = corner_bounds(corners_px)
+    e = max(_CROP_EDGE_PX, max(x1 - x0, y1 - y0) / 8.0)
+    return min(x0, y0) >= e and x1 <= width - 1 - e and y1 <= height - 1 - e
 
 
 def _align_px(decimate: float) -> int:
@@ -136,48 +197,49 @@ class TagDetector:
         self.last_path = "none"  # "roi" or "full": which path produced the last `track` result
 
     # -- public -------------------------------------------------------------------------------------------
-    def detect(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float) -> list[Detection]:
-        """Whole frame."""
+    def detect(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float,
+               estimate_pose: bool = True) -> list[Detection]:
+        """Whole frame. `estimate_pose`: each tag's pose from pupil-apriltags (see _detect_region)."""
         gray = self._check(gray, intrinsics)
-        h, w = gray.shape
-        return self._detect_region(gray, intrinsics, tag_size_m, (0, 0, w, h), self.quad_decimate)
+        h, w = gray.shape[:2]
+        return self._detect_region(gray, intrinsics, tag_size_m, (0, 0, w, h), self.quad_decimate, estimate_pose)
 
     def detect_roi(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float,
-                   roi_xyxy: tuple[int, int, int, int], decimate: float | None = None) -> list[Detection]:
+                   roi_xyxy: tuple[int, int, int, int], decimate: float | None = None,
+                   estimate_pose: bool = True) -> list[Detection]:
         """Only inside roi_xyxy = (x0, y0, x1, y1) (pixels, x1/y1 exclusive); results in full-frame pixels."""
         gray = self._check(gray, intrinsics)
-        h, w = gray.shape
+        h, w = gray.shape[:2]
         x0, y0, x1, y1 = (int(v) for v in roi_xyxy)
         x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
         if x1 - x0 < 8 or y1 - y0 < 8:
             return []
-        return self._detect_region(gray, intrinsics, tag_size_m, (x0, y0, x1, y1), decimate or self.quad_decimate)
+        return self._detect_region(gray, intrinsics, tag_size_m, (x0, y0, x1, y1), decimate or self.quad_decimate,
+                                   estimate_pose)
 
     def roi_decimate(self, corners_px: np.ndarray) -> float:
         """Decimation for a ROI search around a tag with these corners (see __init__)."""
-        c = np.asarray(corners_px, dtype=float).reshape(-1, 2)
-        side = float(np.max(c.max(axis=0) - c.min(axis=0)))
-        steps = np.floor(side / self.roi_min_decimated_side_px)
-        return float(np.clip(steps, self.quad_decimate, self.roi_max_decimate))
+        lo, hi = corner_bounds(corners_px)
+        steps = math.floor(max(hi[0] - lo[0], hi[1] - lo[1]) / self.roi_min_decimated_side_px)
+        return float(min(max(steps, self.quad_decimate), self.roi_max_decimate))
 
     def roi_around(self, corners_px: np.ndarray, shape_hw: tuple[int, int], decimate: float | None = None,
                    min_margin_px: float | None = None) -> tuple[int, int, int, int]:
         """Crop around `corners_px` with the configured margin (at least `min_margin_px` if given), on the
         threshold-tile grid, clipped to the frame."""
-        c = np.asarray(corners_px, dtype=float).reshape(-1, 2)
-        lo, hi = c.min(axis=0), c.max(axis=0)
+        lo, hi = corner_bounds(corners_px)
         floor_px = self.roi_min_margin_px if min_margin_px is None else max(self.roi_min_margin_px, min_margin_px)
-        margin = max(floor_px, self.roi_margin_frac * float(np.max(hi - lo)))
+        margin = max(floor_px, self.roi_margin_frac * max(hi[0] - lo[0], hi[1] - lo[1]))
         a = _align_px(decimate or self.quad_decimate)
-        x0 = int(np.floor((lo[0] - margin) / a)) * a
-        y0 = int(np.floor((lo[1] - margin) / a)) * a
-        x1 = int(np.ceil((hi[0] + margin) / a)) * a
-        y1 = int(np.ceil((hi[1] + margin) / a)) * a
+        x0 = math.floor((lo[0] - margin) / a) * a
+        y0 = math.floor((lo[1] - margin) / a) * a
+        x1 = math.ceil((hi[0] + margin) / a) * a
+        y1 = math.ceil((hi[1] + margin) / a) * a
         h, w = shape_hw
         return max(0, x0), max(0, y0), min(w, x1), min(h, y1)
 
     def track(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float, focus_id: int | None = None,
-              predicted_corners_px: np.ndarray | None = None) -> list[Detection]:
+              predicted_corners_px: np.ndarray | None = None, estimate_pose: bool = True) -> list[Detection]:
         """Detect, searching first around where the focus marker was last seen (or `predicted_corners_px`).
 
         Falls back to the full frame when the ROI does not contain the focus marker (any tag if
@@ -194,25 +256,25 @@ class TagDetector:
         periodic = self.full_frame_every > 0 and self._calls % self.full_frame_every == 0
         dets: list[Detection] = []
         if anchor is not None and not periodic:
-            h, w = gray.shape
+            h, w = gray.shape[:2]
             dec = self.roi_decimate(anchor)
             # even a crop as big as the frame pays: a near tag is searched at a coarser decimation
             roi = self.roi_around(anchor, (h, w), dec)
-            dets = self._detect_region(gray, intrinsics, tag_size_m, roi, dec)
+            dets = self._detect_region(gray, intrinsics, tag_size_m, roi, dec, estimate_pose)
             ok = any(d.id == focus_id for d in dets) if focus_id is not None else bool(dets)
             self.last_path = "roi"
             if not ok:
                 dets = []
         if not dets:
-            h, w = gray.shape
-            dets = self._detect_region(gray, intrinsics, tag_size_m, (0, 0, w, h), self.quad_decimate)
+            h, w = gray.shape[:2]
+            dets = self._detect_region(gray, intrinsics, tag_size_m, (0, 0, w, h), self.quad_decimate, estimate_pose)
             self.last_path = "full"
         self._last = {d.id: d.corners_px for d in dets}
         return dets
 
     def track_many(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float,
                    focus_id: int | None = None, expected_corners_px: dict[int, np.ndarray] | None = None,
-                   expected_margin_px: float = 32.0) -> list[Detection]:
+                   expected_margin_px: float = 32.0, full_frame: bool = False) -> list[Detection]:
         """Detect every tag seen last time, each in its own crop (overlapping crops merged), then the tags
         `expected_corners_px` predicts but that were not found (id → corners where the last pose put them,
         e.g. mapped tags that pose has in view).
@@ -220,23 +282,29 @@ class TagDetector:
         The predictions are moved by the median image shift of the tags found again: between frames the
         view mostly turns (head swing, pan), which moves every tag by about the same pixels, so a
         tag entering the view is found on its first frame without a full scan. Their crops get at least
-        `expected_margin_px`. Falls back to the full frame like `track`: when the focus marker (any tag if
-        None) is not found, when there is nothing to search around, or every `full_frame_every` calls.
+        `expected_margin_px`. Falls back to the full frame when nothing was found, when the focus marker
+        was not found although it was searched for or predicted in view (with `expected_corners_px` given, a
+        focus marker the last pose puts out of view — the pan still turning to it — is not scanned for),
+        every `full_frame_every` calls, or when `full_frame` (the caller knows the view has jumped).
         """
         gray = self._check(gray, intrinsics)
         self._calls += 1
-        h, w = gray.shape
-        periodic = self.full_frame_every > 0 and self._calls % self.full_frame_every == 0
+        h, w = gray.shape[:2]
+        periodic = full_frame or (self.full_frame_every > 0 and self._calls % self.full_frame_every == 0)
         dets: dict[int, Detection] = {}
         if self._last and not periodic:
             self._search(gray, intrinsics, tag_size_m, self._last, None, dets)
             self.last_path = "roi"
-        if dets and expected_corners_px:
-            moved = [np.mean(dets[i].corners_px - c, axis=0) for i, c in self._last.items() if i in dets]
-            shift = np.median(moved, axis=0) if moved else np.zeros(2)
-            todo = {i: c + shift for i, c in expected_corners_px.items() if i not in dets}
+        todo = {i: c for i, c in (expected_corners_px or {}).items() if i not in dets}
+        if dets and todo:
+            moved = np.array([(dets[i].corners_px - c).mean(axis=0) for i, c in self._last.items() if i in dets])
+            shift = np.sort(moved, axis=0)[len(moved) // 2] if len(moved) else np.zeros(2)  # (upper) median
+            todo = {i: c + shift for i, c in todo.items() if _inside(c + shift, w, h)}
             self._search(gray, intrinsics, tag_size_m, todo, expected_margin_px, dets)
-        ok = focus_id in dets if focus_id is not None else bool(dets)
+        if focus_id is None or focus_id in dets:
+            ok = bool(dets)
+        else:  # a full scan only where it can find the focus marker: not while the pose puts it out of view
+            ok = bool(dets) and expected_corners_px is not None and focus_id not in todo
         if not ok:
             dets = {d.id: d for d in self._detect_region(gray, intrinsics, tag_size_m, (0, 0, w, h),
                                                          self.quad_decimate)}
@@ -248,7 +316,7 @@ class TagDetector:
         """Detect in merged crops around `anchors` (id → corners); adds new ids to `found`."""
         if not anchors:
             return
-        hw = gray.shape
+        hw = gray.shape[:2]
         boxes = []
         for c in anchors.values():
             dec = self.roi_decimate(c)
@@ -289,16 +357,16 @@ class TagDetector:
 
     # -- internals ----------------------------------------------------------------------------------------
     @staticmethod
-    def _check(gray: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-        if gray.ndim == 3:
-            gray = cv2.cvtColor(gray, cv2.COLOR_BGR2GRAY)
-        if gray.dtype != np.uint8 or gray.ndim != 2:
-            raise ValueError(f"expected an 8-bit grey or BGR image, got dtype {gray.dtype}, shape {gray.shape}")
-        h, w = gray.shape
+    def _check(image: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+        """An 8-bit grey or BGR frame of the intrinsics' size, returned as is: a BGR frame is turned grey crop
+        by crop in _detect_region (converting the whole 640×480 frame costs more than searching a crop)."""
+        if image.dtype != np.uint8 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+            raise ValueError(f"expected an 8-bit grey or BGR image, got dtype {image.dtype}, shape {image.shape}")
+        h, w = image.shape[:2]
         if intrinsics.width is not None and intrinsics.height is not None and (w, h) != (intrinsics.width,
                                                                                           intrinsics.height):
             raise ValueError(f"image is {w}×{h} but the intrinsics are for {intrinsics.width}×{intrinsics.height}")
-        return gray
+        return image
 
     def _undistort_maps(self, intr: CameraIntrinsics, shape_hw: tuple[int, int]):
         key = (intr, shape_hw)
@@ -309,40 +377,50 @@ class TagDetector:
             self._maps[key] = cv2.initUndistortRectifyMap(k, np.asarray(intr.dist), None, k, (w, h), cv2.CV_32FC1)
         return self._maps[key]
 
-    def _detect_region(self, gray, intr: CameraIntrinsics, tag_size_m: float, roi, decimate: float):
+    def _detect_region(self, image, intr: CameraIntrinsics, tag_size_m: float, roi, decimate: float,
+                       estimate_pose: bool = False):
+        """Tags in roi. With `estimate_pose`, each tag's pose from pupil-apriltags (orthogonal iteration from
+        both minima, ~0.4 ms a tag: the better single-tag θ_ac, measured on the real photographs; for the CLI
+        and calibration); without, a Detection solves its pose with IPPE when first asked (~20 µs; the loop,
+        which only starts the level solver from it)."""
         x0, y0, x1, y1 = roi
         if self._detector.tag_detector_ptr is None:
             raise RuntimeError("TagDetector used after close()")
         # the C detector reads quad_decimate on every call, so one detector serves every decimation
         self._detector.tag_detector_ptr.contents.quad_decimate = float(decimate)
         if intr.has_distortion:
-            mx, my = self._undistort_maps(intr, gray.shape)
-            img = cv2.remap(gray, mx[y0:y1, x0:x1], my[y0:y1, x0:x1], cv2.INTER_LINEAR)
+            mx, my = self._undistort_maps(intr, image.shape[:2])
+            img = cv2.remap(image, mx[y0:y1, x0:x1], my[y0:y1, x0:x1], cv2.INTER_LINEAR)
         else:
-            img = gray[y0:y1, x0:x1]  # pupil-apriltags copies into its own buffer: a view is enough
+            img = image[y0:y1, x0:x1]  # pupil-apriltags copies into its own buffer: a view is enough
+        if img.ndim == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         # AprilTag puts pixel centres at +0.5 (its corners are OpenCV's + 0.5, measured on rendered frames), so
-        # the pose is solved with the principal point in that convention and the corners are shifted back.
+        # its pose is solved with the principal point in that convention and the corners are shifted back
         params = (intr.fx, intr.fy, intr.cx - x0 + 0.5, intr.cy - y0 + 0.5)
-        raw = self._detector.detect(img, estimate_tag_pose=True, camera_params=params, tag_size=float(tag_size_m))
+        raw = self._detector.detect(img, estimate_pose, params, float(tag_size_m))
         off = np.array([x0 - 0.5, y0 - 0.5])
         shift = np.array([[1.0, 0.0, off[0]], [0.0, 1.0, off[1]], [0.0, 0.0, 1.0]])
+        camera_k = (intr.fx, intr.fy, intr.cx, intr.cy)
         out = []
-        h, w = gray.shape
+        h, w = image.shape[:2]
         # crop edges inside the frame: a tag cut by one can still decode, with a corner on the cut (seen: 5 px
         # off); such a detection is dropped, and the caller's fallback searches wider (frame edges: estimator)
-        lo = np.array([x0 if x0 > 0 else -np.inf, y0 if y0 > 0 else -np.inf])
-        hi = np.array([x1 - 1 if x1 < w else np.inf, y1 - 1 if y1 < h else np.inf])
+        x_lo, y_lo = (x0 if x0 > 0 else -math.inf), (y0 if y0 > 0 else -math.inf)
+        x_hi, y_hi = (x1 - 1 if x1 < w else math.inf), (y1 - 1 if y1 < h else math.inf)
         for r in raw:
             if r.decision_margin < self.min_decision_margin:
                 continue
             c = r.corners + off
-            clear = edge_clearance_px(c)
-            if np.any(c < lo + clear) or np.any(c > hi - clear):
+            (cx0, cy0), (cx1, cy1) = corner_bounds(c)
+            clear = max(_CROP_EDGE_PX, max(cx1 - cx0, cy1 - cy0) / 8.0)  # edge_clearance_px
+            if cx0 < x_lo + clear or cy0 < y_lo + clear or cx1 > x_hi - clear or cy1 > y_hi - clear:
                 continue
             fam = r.tag_family.decode() if isinstance(r.tag_family, bytes) else str(r.tag_family)
             out.append(Detection(
                 id=int(r.tag_id), family=fam, corners_px=c, center_px=r.center + off,
-                homography=shift @ r.homography, pose_R=np.array(r.pose_R), pose_t=np.ravel(r.pose_t).copy(),
-                pose_err=float(r.pose_err), decision_margin=float(r.decision_margin), hamming=int(r.hamming),
-                tag_size_m=float(tag_size_m)))
+                homography=shift @ r.homography, decision_margin=float(r.decision_margin), hamming=int(r.hamming),
+                tag_size_m=float(tag_size_m), camera_k=camera_k,
+                pose=TagPose(np.array(r.pose_R), np.ravel(r.pose_t).copy(), float(r.pose_err)) if estimate_pose
+                else None))
         return out

@@ -22,11 +22,12 @@ Marker choice (the marker the pan axis follows; every usable marker feeds the po
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from .detector import Detection, edge_clearance_px
+from .detector import Detection, corner_bounds
 from .geometry import (
     PAN_LIMIT_RAD,
     camera_in_tag_m,
@@ -97,6 +98,7 @@ def search_pan_angle(elapsed_s: float, start_rad: float = 0.0, direction: int = 
 
 
 HANDOVER_HOLD_CALLS = 75
+_TRACK_FROM_LAST_S = 0.5  # a solution at most this old is a start good enough to solve from alone
 _MAX_PRIOR_SIGMAS = 5.0  # a solution this many σ from level fits the corners by tilting, not by being right
 
 class LocalizationEstimator:
@@ -138,6 +140,8 @@ class LocalizationEstimator:
         self.last: HeadPose | None = None
         self.last_solution: LevelPoseSolution | None = None
         self._map_corners = None  # cache for expected_corners_px
+        self._world: dict[tuple, np.ndarray] = {}  # (tag id, size) → world corners
+        self._history: deque = deque(maxlen=2)  # (stamp, camera xyz, θ_head) of the last solutions
 
     def _candidates(self, detections: list[Detection]) -> list[tuple[Detection, Marker]]:
         out = []
@@ -146,26 +150,58 @@ class LocalizationEstimator:
             marker = self.marker_map.get(d.id)
             if marker is None or d.decision_margin < self.min_decision_margin:
                 continue
-            c = d.corners_px
-            e = edge_clearance_px(c, self.edge_margin_px)  # a tag cut by the frame edge decodes, misplaced
-            if k.width is not None and (c.min() < e or np.any(c.max(axis=0) > (k.width - 1 - e, k.height - 1 - e))):
-                continue
+            if k.width is not None:  # a tag cut by the frame edge decodes, misplaced (edge_clearance_px)
+                (x0, y0), (x1, y1) = corner_bounds(d.corners_px)
+                e = max(self.edge_margin_px, max(x1 - x0, y1 - y0) / 8.0)
+                if min(x0, y0) < e or x1 > k.width - 1 - e or y1 > k.height - 1 - e:
+                    continue
             out.append((upright(d), marker))
         return out
 
-    def _solve(self, cands, prior_yaw: tuple[float, float] | None) -> LevelPoseSolution | None:
-        h = self.geometry.camera_height_m
+    def _world_corners(self, marker: Marker, tag_size_m: float) -> np.ndarray:
+        key = (marker.id, tag_size_m)
+        if key not in self._world:
+            self._world[key] = tag_corners_world_m(marker.position_m, marker.rotation_tag_to_world, tag_size_m)
+        return self._world[key]
+
+    def _solve(self, cands, prior_yaw: tuple[float, float] | None, stamp_s: float,
+               pan_rad: float) -> LevelPoseSolution | None:
+        h, k = self.geometry.camera_height_m, self.intrinsics
+        world = np.array([self._world_corners(m, d.tag_size_m) for d, m in cands])
+        image = np.array([d.corners_px for d, _ in cands])
+        args = (world, image, (k.fx, k.fy, k.cx, k.cy))
+        kw = dict(height_sigma_m=self.height_sigma_m, yaw_prior=prior_yaw, corner_sigma_px=self.corner_sigma_px,
+                  tilt_sigma_rad=self.tilt_sigma_rad)
+        last = self.last_solution
+        if (last is not None and len(cands) >= 2 and self.last is not None
+                and stamp_s - self.last.stamp_s <= _TRACK_FROM_LAST_S):
+            # tracking: with two or more tags the joint fit has one basin, and the pose carried on from the
+            # last frames is next to it, so that one start converges in a step or two (the starts below cost
+            # 0.4 ms to make); a result that does not fit falls through to the full set
+            start = np.array([self._carried_start(stamp_s, pan_rad)])
+            sol = solve_level_pose(*args, start, h, add_linear_start=False, **kw)
+            if self._fits(sol):
+                return sol
         # starts from the largest tag only: with two or more tags the joint fit has one basin, and the solver
         # also starts from its own linear fit; every start costs iterations when it is slow to give up
         d0, m0 = max(cands, key=lambda c: c[0].area_px)
         starts = solver_starts(m0, d0, h, None if prior_yaw is None else prior_yaw[0])
-        if self.last_solution is not None:
-            starts.append((*self.last_solution.camera_xyz_m, self.last_solution.camera_yaw_rad))
-        world = np.array([tag_corners_world_m(m.position_m, m.rotation_tag_to_world, d.tag_size_m) for d, m in cands])
-        image = np.array([d.corners_px for d, _ in cands])
-        k = self.intrinsics
-        return solve_level_pose(world, image, (k.fx, k.fy, k.cx, k.cy), np.array(starts), h, self.height_sigma_m,
-                                prior_yaw, self.corner_sigma_px, self.tilt_sigma_rad)
+        if last is not None:
+            starts.append((*last.camera_xyz_m, last.camera_yaw_rad))
+        return solve_level_pose(*args, np.array(starts), h, **kw)
+
+    def _carried_start(self, stamp_s: float, pan_rad: float) -> tuple[float, float, float, float]:
+        """(x, y, z, ψ) of the camera at stamp_s, carried on from the last two solutions at their rate (the
+        gait swings the head's yaw by up to 0.08 rad between frames; carried on, the error is ~0.01 rad)
+        with this frame's pan added to the head's yaw; the last solution alone if there is only one."""
+        (t1, xyz1, head1) = self._history[-1]
+        xyz, head = xyz1, head1
+        if len(self._history) == 2:
+            t0, xyz0, head0 = self._history[0]
+            if 0.0 < t1 - t0 <= _TRACK_FROM_LAST_S:
+                f = (stamp_s - t1) / (t1 - t0)
+                xyz, head = xyz1 + f * (xyz1 - xyz0), head1 + f * wrap_angle(head1 - head0)
+        return float(xyz[0]), float(xyz[1]), float(xyz[2]), wrap_angle(head + pan_rad)
 
     def _fits(self, sol: LevelPoseSolution | None) -> bool:
         return sol is not None and float(sol.tag_rms_px.max()) <= self.max_reproj_px
@@ -187,14 +223,14 @@ class LocalizationEstimator:
         prior = None if head_yaw_prior is None else (wrap_angle(head_yaw_prior[0] + pan), float(head_yaw_prior[1]))
         if not cands:
             return None
-        sol = self._solve(cands, prior)
+        sol = self._solve(cands, prior, stamp_s, pan)
         if not self._fits(sol):
             if len(cands) < 3:
                 return None  # one tag that does not fit, or two that disagree: nothing says which is wrong
             # one tag off (misread, or moved since the map was made) can drag the joint fit into a wrong
             # basin, so the worst tag of that fit is no guide: solve without each in turn, keep the best fit
             subsets = [cands[:i] + cands[i + 1:] for i in range(len(cands))]
-            fits = [(s, self._solve(s, prior)) for s in subsets]
+            fits = [(s, self._solve(s, prior, stamp_s, pan)) for s in subsets]
             fits = [(s, f) for s, f in fits if self._fits(f)]
             if not fits:
                 return None
@@ -232,15 +268,19 @@ class LocalizationEstimator:
         xy = head_position_world_m(cam, psi, self.geometry.camera_ahead_of_pan_axis_m)
         if follow_it:
             self.marker_id = marker.id
+        self._history.append((float(stamp_s), sol.camera_xyz_m, wrap_angle(psi - pan)))
         self.last = HeadPose(float(xy[0]), float(xy[1]), wrap_angle(psi - pan), marker.id, float(stamp_s), th,
                              float(np.linalg.norm(marker.position_m - cam)), float(cam[2]), sol.reproj_rms_px,
                              tuple(r[0].id for r in rows), sol.yaw_sigma_rad, sol.xy_sigma_m)
         return self.last
 
-    def expected_corners_px(self, min_side_px: float = 12.0) -> dict[int, np.ndarray]:
+    def expected_corners_px(self, min_side_px: float = 12.0, slack_px: float = 0.0) -> dict[int, np.ndarray]:
         """Where the last solution puts each mapped tag in the image (id → corners), for the tags that
         would be wholly in view, facing the camera and at least `min_side_px` across: the detector
-        searches there, so a tag entering the view joins the pose on its first frame."""
+        searches there, so a tag entering the view joins the pose on its first frame. `slack_px` widens
+        the view on every side: tags just outside it may be inside by the next frame (the pan turns the
+        view by up to ~100 px between frames), and the detector, which sees where the tags it found again
+        have moved, keeps those that are then inside."""
         sol, k = self.last_solution, self.intrinsics
         if sol is None or k.width is None:
             return {}
@@ -254,16 +294,19 @@ class LocalizationEstimator:
         to_cam = sol.camera_xyz_m[:2] - centres
         # seen from behind or too edge-on (> ~78° off its normal) to decode
         ok = np.einsum("ij,ij->i", to_cam, facing) > 0.2 * np.linalg.norm(to_cam, axis=1)
+        if not ok.any():
+            return {}
         px, depth = project_level(corners[ok].reshape(-1, 3), sol.camera_xyz_m, sol.camera_yaw_rad,
                                   (k.fx, k.fy, k.cx, k.cy))
         px, depth = px.reshape(-1, 4, 2), depth.reshape(-1, 4)
-        out = {}
-        for tag_id, c, d in zip(ids[ok], px, depth):
-            e = edge_clearance_px(c, self.edge_margin_px)
-            if (np.all(d > 0.1) and c.min() >= e and c[:, 0].max() <= k.width - 1 - e
-                    and c[:, 1].max() <= k.height - 1 - e and np.ptp(c[:, 1]) >= min_side_px):
-                out[int(tag_id)] = c
-        return out
+        # all tags at once (a per-tag loop of small numpy calls cost 0.3 ms a frame): wholly in view with
+        # edge_clearance_px's margin, in front of the camera, tall enough
+        lo, hi = px.min(axis=1), px.max(axis=1)  # (n, 2)
+        clear = np.maximum(self.edge_margin_px, (hi - lo).max(axis=1) / 8.0)
+        clear = clear - slack_px
+        keep = ((depth > 0.1).all(axis=1) & (lo.min(axis=1) >= clear) & (hi[:, 0] <= k.width - 1 - clear)
+                & (hi[:, 1] <= k.height - 1 - clear) & (hi[:, 1] - lo[:, 1] >= min_side_px))
+        return {int(i): c for i, c in zip(ids[ok][keep], px[keep])}
 
     def age_s(self, now_s: float) -> float:
         """How old the latest estimate is (inf before the first one)."""
@@ -355,3 +398,4 @@ class LocalizationEstimator:
         self._last_pan_cmd = None
         self.last = None
         self.last_solution = None
+        self._history.clear()

@@ -35,6 +35,9 @@ _MIN_DEPTH_M = 0.05  # a corner nearer than this to the image plane (or behind i
 N_PARAMS = 6  # x, y, z, ψ, roll, pitch
 # starts this close to the best one (m, m, m, rad, rad, rad) have fallen into its basin
 _SAME_BASIN = np.array([0.01, 0.01, 0.005, 0.003, 0.003, 0.003])
+# a Gauss–Newton step smaller than this in every parameter (m, rad) means converged: 1 mm and 0.011°, a
+# tenth of the best σ seen at 1 m (the corners' noise moves the answer more than such a step would)
+_STEP_TOL = np.array([1e-3, 1e-3, 1e-3, 2e-4, 2e-4, 2e-4])
 
 
 @dataclass(frozen=True)
@@ -152,18 +155,19 @@ def _residuals_and_jacobian(params: np.ndarray, world: np.ndarray, image: np.nda
 def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, k: tuple[float, float, float, float],
                      starts: np.ndarray, camera_height_m: float, height_sigma_m: float = 0.01,
                      yaw_prior: tuple[float, float] | None = None, corner_sigma_px: float = 0.1,
-                     tilt_sigma_rad: float = math.radians(0.5), iterations: int = 12) -> LevelPoseSolution | None:
+                     tilt_sigma_rad: float = math.radians(0.5), iterations: int = 12,
+                     add_linear_start: bool = True) -> LevelPoseSolution | None:
     """Best pose for tags with world corners (n, 4, 3) seen at image corners (n, 4, 2) (undistorted px).
 
     k = (fx, fy, cx, cy), OpenCV pixel convention. starts: (S, 4) rows (x, y, z, ψ), roll and pitch start
-    at 0; the linear fit (linear_start) is always added. yaw_prior = (ψ, σ) in rad. None if no start keeps
+    at 0; the linear fit (linear_start) is added unless add_linear_start is False. yaw_prior = (ψ, σ) in rad. None if no start keeps
     every corner in front of the camera.
     """
     world = np.asarray(world_corners_m, dtype=float).reshape(-1, 3)
     image = np.asarray(image_corners_px, dtype=float).reshape(-1, 2)
     n_tags = world.shape[0] // 4
     st = np.asarray(starts, dtype=float).reshape(-1, 4)
-    lin = linear_start(world, image, k, camera_height_m)
+    lin = linear_start(world, image, k, camera_height_m) if add_linear_start else None
     if lin is not None:
         st = np.vstack([st, lin])
     p = np.concatenate([st, np.zeros((st.shape[0], 2))], axis=1)
@@ -174,6 +178,8 @@ def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, 
     args = (world, image, k, float(corner_sigma_px), priors)
     r, j, ok = _residuals_and_jacobian(p, *args)
     cost = np.where(ok, np.einsum("sm,sm->s", r, r), np.inf)
+    if not np.isfinite(cost).any():
+        return None
     # λ starts (and stays) tiny: along a single tag's weak yaw ridge the normal matrix's eigenvalue is ~1e-5
     # of its diagonal, and even λ = 1e-4 of the diagonal slowed the steps there to a crawl (8 steps, not 3)
     lam = np.full(p.shape[0], 1e-8)
@@ -185,6 +191,10 @@ def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, 
         # Marquardt's scaling: damp each parameter by its own curvature (metres and radians differ)
         damp = lam[:, None, None] * (a * eye + 1e-9 * eye)
         step = -np.linalg.solve(a + damp, g[..., None])[..., 0]
+        # a step this small changes nothing that matters: stop before paying for its residuals
+        done |= np.all(np.abs(step) < _STEP_TOL, axis=1) & np.isfinite(cost)
+        if np.all(done):
+            break
         trial = p + step
         r2, j2, ok2 = _residuals_and_jacobian(trial, *args)
         cost2 = np.where(ok2, np.einsum("sm,sm->s", r2, r2), np.inf)
@@ -198,6 +208,9 @@ def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, 
         lam = np.where(better, np.maximum(lam * 0.1, 1e-10), lam * 10.0)
         cost = np.where(better, cost2, cost)
         done |= (flat < 1e-3 * (1.0 + cost)) | (lam > 1e4) | ~np.isfinite(cost)
+        # Gauss–Newton converges quadratically near the minimum: after an accepted step this short the next
+        # one would be under _STEP_TOL, so it is not worth another evaluation
+        done |= better & np.all(np.abs(step) < 10.0 * _STEP_TOL, axis=1)
         # a start still far above the best one after two steps will not overtake it (a competing flip
         # minimum is within a few χ² by then), and one that has come next to the best one is in its basin
         best = int(np.argmin(cost))

@@ -34,8 +34,9 @@ def upright(d: Detection) -> Detection:
     k = int(np.argmax(rise))
     if k == 0:
         return d
-    return dataclasses.replace(d, corners_px=c[_ROLL[k]],
-                               pose_R=d.pose_R @ np.linalg.matrix_power(_QUARTER_TURN, k))
+    # a pose not solved yet is solved later from the relabelled corners, which gives this same turn
+    pose = d.pose and dataclasses.replace(d.pose, R=d.pose.R @ np.linalg.matrix_power(_QUARTER_TURN, k))
+    return dataclasses.replace(d, corners_px=c[_ROLL[k]], pose=pose)
 
 
 def solver_starts(marker: Marker, d: Detection, height_m: float, prior_yaw: float | None) -> list[tuple]:

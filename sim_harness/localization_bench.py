@@ -1,0 +1,148 @@
+"""Localisation per frame, ours against pupil-apriltags on the full frame, on frames of a real harness run.
+
+Record: the unchanged daemon runs in the lock-step harness; every call it makes on its Localizer that
+changes the localiser's state (update with the frame, pan_command) is logged in order.
+Replay: a fresh Localizer built from the same config gets the same calls in the same order, so it finds the
+same tags and poses as in the run; each frame is also handed to the baseline a user would write,
+pupil-apriltags' Detector with its defaults on the whole grey frame with estimate_tag_pose. The two are timed
+on the same frame one after the other (order alternating, so neither always finds the caches warm).
+
+Agreement: for every tag both found, the largest corner difference (px, both in OpenCV's pixel convention);
+the tags only one of them found; and the head pose: ours against the same estimator state solving from the
+full-frame detections (a copy of the estimator taken before the frame).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import pupil_apriltags
+
+from firmware_py.daemon.factory import build_localizer
+from firmware_py.localization.geometry import wrap_angle
+
+
+@dataclass
+class LocalizerCalls:
+    """What the daemon asked of its localiser, in order: ("update", image, pan, stamp, prior) and
+    ("pan_command", head_yaw, limit, head_xy)."""
+
+    calls: list = field(default_factory=list)
+    update_ms: list = field(default_factory=list)  # as timed inside the run (the loop's own view)
+
+    @property
+    def frames(self) -> int:
+        return sum(c[0] == "update" for c in self.calls)
+
+
+class _Recording:
+    """Wraps the daemon's Localizer; passes everything through and logs the state-changing calls."""
+
+    def __init__(self, inner, log: LocalizerCalls):
+        self._inner, self._log = inner, log
+
+    def update(self, frame, pan_angle_at_capture_rad, head_yaw_prior=None):
+        self._log.calls.append(("update", frame.image.copy(), float(pan_angle_at_capture_rad), float(frame.stamp_s),
+                                head_yaw_prior))
+        t0 = time.perf_counter()
+        out = self._inner.update(frame, pan_angle_at_capture_rad, head_yaw_prior)
+        self._log.update_ms.append((time.perf_counter() - t0) * 1e3)
+        return out
+
+    def pan_command(self, head_yaw_rad, limit_rad, head_xy_m=None):
+        xy = None if head_xy_m is None else np.array(head_xy_m, dtype=float)
+        self._log.calls.append(("pan_command", float(head_yaw_rad), float(limit_rad), xy))
+        return self._inner.pan_command(head_yaw_rad, limit_rad, head_xy_m)
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+def record_run(duration_s: float = 60.0, controller: str = "los", path: str = "circle:r=2",
+               start=(-0.25, 2.0, math.pi), **overrides):
+    """Run the harness (lock-step, nothing written) with the localiser's calls recorded.
+    Returns (HarnessRun, LocalizerCalls)."""
+    from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
+    from firmware_py.config import load_config
+
+    cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, path=path, start=list(start),
+                         duration=duration_s, target_distance=1e5, **overrides)
+    log = LocalizerCalls()
+    with tempfile.TemporaryDirectory() as tmp:
+        h = Harness(cfg, DEFAULT_CONFIG, tmp, record=False)
+        h.daemon.loc = _Recording(h.daemon.loc, log)
+        run = h.run()
+    return run, log
+
+
+class _Frame:
+    __slots__ = ("image", "stamp_s", "frame_id")
+
+    def __init__(self, image, stamp_s, frame_id):
+        self.image, self.stamp_s, self.frame_id = image, stamp_s, frame_id
+
+
+def replay(cfg, log: LocalizerCalls) -> dict:
+    """Time ours and the full-frame baseline on every recorded frame and compare them (see the docstring)."""
+    ours = build_localizer(cfg)
+    intr, size = ours.intrinsics, ours.marker_map.tag_size_m
+    baseline = pupil_apriltags.Detector(families=ours.marker_map.tag_family)  # the defaults a user gets
+    camera_params = (intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)  # AprilTag's pixel-centre convention
+    t_ours, t_base, corner_diff, pose_dxy, pose_dyaw = [], [], [], [], []
+    only_base = only_ours = both = 0
+    n = 0
+    for call in log.calls:
+        if call[0] == "pan_command":
+            ours.pan_command(call[1], call[2], call[3])
+            continue
+        _, image, pan, stamp, prior = call
+        frame = _Frame(image, stamp, n)
+        shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
+        if n % 2 == 0:
+            base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
+                                                         camera_params, size))
+            pose, to = _time(lambda: ours.update(frame, pan, prior))
+        else:
+            pose, to = _time(lambda: ours.update(frame, pan, prior))
+            base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
+                                                         camera_params, size))
+        n += 1
+        t_ours.append(to)
+        t_base.append(tb)
+        mine = {d.id: d for d in ours.last_detections}
+        theirs = {int(d.tag_id): d.corners - 0.5 for d in base_dets if int(d.tag_id) in ours.marker_map.markers}
+        both += len(mine.keys() & theirs.keys())
+        only_ours += len(mine.keys() - theirs.keys())
+        only_base += len(theirs.keys() - mine.keys())
+        corner_diff += [float(np.max(np.abs(mine[i].corners_px - theirs[i]))) for i in mine.keys() & theirs.keys()]
+        # the pose the same estimator state gives from the full frame's detections
+        full = ours.detector.detect(image, intr, size, estimate_pose=False)
+        ref = shadow.update(full, pan, stamp, prior)
+        if pose is not None and ref is not None:
+            pose_dxy.append(math.hypot(pose.x_m - ref.x_m, pose.y_m - ref.y_m))
+            pose_dyaw.append(abs(wrap_angle(pose.yaw_rad - ref.yaw_rad)))
+    ours.close()
+    pct = lambda xs, q: float(np.percentile(xs, q)) if xs else math.nan
+    return {
+        "loc_frames": n,
+        "loc_full_frame_p50_ms": pct(t_base, 50), "loc_full_frame_p99_ms": pct(t_base, 99),
+        "loc_ours_p50_ms": pct(t_ours, 50), "loc_ours_p99_ms": pct(t_ours, 99), "loc_ours_max_ms": max(t_ours),
+        "loc_speedup_p50": pct(t_base, 50) / pct(t_ours, 50),
+        "loc_in_run_p50_ms": pct(log.update_ms, 50), "loc_in_run_p99_ms": pct(log.update_ms, 99),
+        "loc_tags_both": both, "loc_tags_only_full_frame": only_base, "loc_tags_only_ours": only_ours,
+        "loc_corner_diff_p99_px": pct(corner_diff, 99), "loc_corner_diff_max_px": max(corner_diff, default=math.nan),
+        "loc_pose_poses_compared": len(pose_dxy),
+        "loc_pose_dxy_max_m": max(pose_dxy, default=math.nan),
+        "loc_pose_dyaw_max_rad": max(pose_dyaw, default=math.nan),
+    }
+
+
+def _time(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, (time.perf_counter() - t0) * 1e3
