@@ -45,13 +45,13 @@ def cmd_run(args) -> int:
         cfg = with_overrides(load_config(config_path), controller=args.controller, policy=args.policy,
                              path=args.path, start=args.start, duration=args.duration, faults=args.faults,
                              target_distance=args.target_distance)
-        harness = Harness(cfg, config_path, args.out, True, sys.stderr)
+        harness = Harness(cfg, config_path, args.out, True, sys.stderr, realtime=args.realtime)
     except (PathSpecError, *_input_errors()) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     harness.daemon.notifier = Notifier.from_env()  # the same sd_notify protocol as on the robot
     install_stop_handlers(harness.daemon)
-    run = harness.run(realtime=args.realtime)
+    run = harness.run()
     harness.daemon.notifier.stopping()
     summary = {k: v for k, v in run.summary.items() if k != "daemon"}
     if args.json:

@@ -1,76 +1,66 @@
-"""`make bench`: each figure measured in this process against its baseline in the same run.
+"""`make bench`: every stage of the loop, the simulator and training, each against its baseline in this process.
 
-Writes build/bench.json (one flat object, names with units) and prints a table. Sections:
-- simulator: environment steps/s against raw mj_step of the same model over the same simulated time;
-  the projected wall time of one million policy steps with one environment per core;
-- localisation: AprilTag detection per 640×480 frame, full frame (the default a user would write) vs the
-  region-of-interest fast path.
+Writes build/bench.json (one flat object, names with units) and prints a table, then the targets with their
+verdicts (exit 1 if one is missed). Sections:
+- harness run: the unchanged daemon in the lock-step harness on the paper's circle (LOS, 60 s simulated,
+  3000 ticks); a whole tick's compute (frame to bytes sent), p50/p99/max, against the 20 ms budget;
+- localisation: the run's frames replayed (sim_harness.localization_bench): ours per frame against
+  pupil-apriltags with its defaults on the full frame, timed frame by frame in the same process, with the
+  corner and pose agreement;
+- localisation on noisy synthetic frames (σ = 2 grey levels, where a full-frame threshold is slow);
+- policy inference (onnxruntime, our session against a default one) and the rest of the tick: the gait,
+  the servo frame's encoding, its write into the Maestro twin;
+- simulator: environment steps/s against raw mj_step of the same motion, interleaved repeats;
+- training: PPO steps/s of a short real training run, against the two cores' worth of environment steps.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import sys
+import tempfile
 import time
 
 import numpy as np
 
-
-def bench_simulator(seconds_sim: float = 60.0) -> dict:
-    import gymnasium as gym
-    import mujoco
-
-    import sim_harness  # noqa: F401
-    from sim_harness import model as sim
-
-    env = gym.make("SnakeHierarchical-v0").unwrapped
-    steps = int(seconds_sim / env.cfg.rates.policy_period_s)
-    env.reset(seed=0, options={"path": "line:y=0.5", "target_distance_m": 1e3})
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-0.1, 0.1, size=(steps, 1)).astype(np.float32)
-    ctrl_log = []  # the joint commands of every tick, replayed below without the environment
-    t0 = time.perf_counter()
-    for a in actions:
-        _, _, term, trunc, _ = env.step(a)
-        ctrl_log.append(env.joint_cmd.copy())
-        if term or trunc:
-            env.reset(seed=1, options={"path": "line:y=0.5", "target_distance_m": 1e3})
-    env_s = time.perf_counter() - t0
-
-    # Baseline: the same model through the same motion (ctrl replayed per tick, the minimum any loop needs).
-    model = sim.build_model(timestep_s=env.cfg.rates.physics_step_s)
-    data = mujoco.MjData(model)
-    idx = sim.SnakeIndex.of(model)
-    sim.reset(model, data, idx)
-    act = idx.joint_act
-    ticks = np.repeat(np.array(ctrl_log), env.ticks_per_step, axis=0)
-    t0 = time.perf_counter()
-    for q in ticks:
-        data.ctrl[act] = q
-        mujoco.mj_step(model, data, nstep=env.substeps)
-    raw_s = time.perf_counter() - t0
-    env_sps = steps / env_s
-    return {
-        "sim_env_steps_per_s": env_sps,
-        "sim_raw_equiv_steps_per_s": steps / raw_s,  # policy steps' worth of raw physics per second
-        "sim_env_vs_raw_ratio": raw_s / env_s,
-        "sim_realtime_factor": seconds_sim / env_s,
-        "sim_1M_steps_two_cores_min": 1e6 / (2 * env_sps) / 60.0,
-    }
+HERE = os.path.dirname(os.path.abspath(__file__))
+# targets: (figure, comparison, bound, what the issue asks)
+TARGETS = [
+    ("loc_ours_p50_ms", "<=", 1.5, "localisation p50 at 640×480, one core"),
+    ("loc_corner_diff_max_px", "<=", 0.5, "corners agree with the full-frame result"),
+    ("tick_p99_ms", "<=", 5.0, "a whole tick's compute, p99"),
+    ("tick_count", ">=", 2000, "ticks in the harness run"),
+    ("sim_env_vs_raw_ratio", ">=", 0.8, "environment steps against raw mj_step"),
+]
 
 
-def bench_localization() -> dict:
-    from firmware_py.localization.bench import bench_detection
+def _pcts(xs_ms, prefix: str) -> dict:
+    ms = np.asarray(xs_ms, dtype=float)
+    return {f"{prefix}_p50_ms": float(np.percentile(ms, 50)), f"{prefix}_p99_ms": float(np.percentile(ms, 99)),
+            f"{prefix}_max_ms": float(np.max(ms))}
 
-    out = bench_detection()
-    out["detect_roi_vs_full_speedup"] = out["detect_full_p50_ms"] / out["detect_roi_p50_ms"]
+
+def bench_harness_and_localisation(duration_s: float = 60.0) -> dict:
+    from sim_harness.localization_bench import record_run, replay
+
+    run, calls = record_run(duration_s)
+    ct = run.daemon.stats.compute
+    budget_ms = 1e3 / run.cfg.rates.tick_hz
+    out = {"tick_count": int(ct.n), "tick_p50_ms": ct.percentile(50), "tick_p99_ms": ct.percentile(99),
+           "tick_max_ms": ct.max_ms, "tick_p99_vs_budget": ct.percentile(99) / budget_ms,
+           "tick_deadline_misses": int(run.daemon.stats.deadline_misses)}
+    out.update(replay(run.cfg, calls))
     return out
 
 
-def _pcts(xs_s, prefix: str) -> dict:
-    ms = np.asarray(xs_s, dtype=float) * 1e3
-    return {f"{prefix}_p50_ms": float(np.percentile(ms, 50)), f"{prefix}_p99_ms": float(np.percentile(ms, 99)),
-            f"{prefix}_max_ms": float(np.max(ms))}
+def bench_synthetic_detection() -> dict:
+    from firmware_py.localization.bench import bench_detection
+
+    out = {f"synthetic_{k}": v for k, v in bench_detection().items()}
+    out["synthetic_detect_roi_vs_full_speedup"] = out["synthetic_detect_full_p50_ms"] / out["synthetic_detect_roi_p50_ms"]
+    return out
 
 
 def bench_policy(n: int = 3000) -> dict:
@@ -79,9 +69,7 @@ def bench_policy(n: int = 3000) -> dict:
 
     from firmware_py.controllers.onnx_policy import OnnxPolicy
 
-    path = os.path.join(os.path.dirname(__file__), "..", "policies", "hierarchical.onnx")
-    if not os.path.exists(path):
-        return {}
+    path = os.path.join(HERE, "..", "policies", "hierarchical.onnx")
     ours = OnnxPolicy(path)
     default = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     obs = np.random.default_rng(0).normal(size=(n, 10)).astype(np.float32)
@@ -89,26 +77,26 @@ def bench_policy(n: int = 3000) -> dict:
     for i in range(n):
         t0 = time.perf_counter()
         ours.infer(obs[i])
-        times["ours"].append(time.perf_counter() - t0)
+        times["ours"].append((time.perf_counter() - t0) * 1e3)
         t0 = time.perf_counter()
         default.run(["action"], {"obs": obs[i:i + 1]})
-        times["default"].append(time.perf_counter() - t0)
+        times["default"].append((time.perf_counter() - t0) * 1e3)
     out = {**_pcts(times["ours"], "policy_infer"), **_pcts(times["default"], "policy_infer_default_session")}
     out["policy_infer_default_vs_ours_p50"] = out["policy_infer_default_session_p50_ms"] / out["policy_infer_p50_ms"]
     return out
 
 
 def bench_tick_rest(n: int = 3000) -> dict:
-    """The rest of a tick: the gait for this instant, then the real Maestro driver's send_angles (pulses,
-    the Set Multiple Targets frame, the write) into the wire-level twin."""
+    """The rest of a tick: the gait for this instant, the Set Multiple Targets frame (pulses, encoding), and
+    the real Maestro driver's write of it into the wire-level twin."""
     from firmware_py.config import load_config
     from firmware_py.controllers.base import ControlOutput
     from firmware_py.daemon.factory import build_joints
     from sim_harness.twins import MaestroTwin
 
-    cfg = load_config(os.path.join(os.path.dirname(__file__), "configs", "harness.yaml"))
+    cfg = load_config(os.path.join(HERE, "configs", "harness.yaml"))
     out_cmd = ControlOutput(gait_offset_rad=0.1)
-    gait, send = [], []
+    gait, encode, send = [], [], []
     with MaestroTwin(crc_enabled=cfg.devices.joints.crc) as twin:  # the board set up as the config says
         bus = build_joints(cfg, twin.port_path)
         bus.open()
@@ -116,47 +104,115 @@ def bench_tick_rest(n: int = 3000) -> dict:
             t0 = time.perf_counter()
             q = out_cmd.joint_command(cfg.gait_params, i * 0.02)
             t1 = time.perf_counter()
-            bus.send_angles(q)
+            bus.targets_frame(q)
             t2 = time.perf_counter()
-            gait.append(t1 - t0)
-            send.append(t2 - t1)
+            bus.send_angles(q)  # encodes again and writes: the write's share is the difference
+            t3 = time.perf_counter()
+            gait.append((t1 - t0) * 1e3)
+            encode.append((t2 - t1) * 1e3)
+            send.append((t3 - t2) * 1e3)
             twin.sync()  # one frame per tick on the robot: let the twin drain it (not timed)
         bus.close()
-    return {**_pcts(gait, "gait"), **_pcts(send, "joint_send")}
+    return {**_pcts(gait, "gait"), **_pcts(encode, "servo_frame_encode"), **_pcts(send, "joint_send")}
 
 
-def bench_whole_tick(duration_s: float = 45.0) -> dict:
-    """A whole tick's compute (frame to bytes sent) over a harness run of ≥ 2000 ticks, against its budget."""
-    import tempfile
+def bench_simulator(seconds_sim: float = 30.0, repeats: int = 3) -> dict:
+    """Environment steps against raw mj_step over the same simulated motion (the joint commands of every
+    tick replayed), interleaved `repeats` times; the median ratio is reported (single runs vary ±10 % here)."""
+    import gymnasium as gym
+    import mujoco
 
-    from sim_harness.harness import run_harness
+    import sim_harness  # noqa: F401  (registers the environments)
+    from sim_harness import model as sim
+
+    env = gym.make("SnakeHierarchical-v0").unwrapped
+    steps = int(seconds_sim / env.cfg.rates.policy_period_s)
+    model = sim.build_model(timestep_s=env.cfg.rates.physics_step_s)
+    data = mujoco.MjData(model)
+    idx = sim.SnakeIndex.of(model)
+    actions = np.random.default_rng(0).uniform(-0.1, 0.1, size=(steps, 1)).astype(np.float32)
+    ratios, env_sps = [], []
+    for rep in range(repeats):
+        env.reset(seed=rep, options={"path": "line:y=0.5", "target_distance_m": 1e3})
+        ctrl_log = []
+        t0 = time.perf_counter()
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            ctrl_log.append(env.joint_cmd.copy())
+            if term or trunc:
+                env.reset(seed=100 + rep, options={"path": "line:y=0.5", "target_distance_m": 1e3})
+        env_s = time.perf_counter() - t0
+        sim.reset(model, data, idx)
+        ticks = np.repeat(np.array(ctrl_log), env.ticks_per_step, axis=0)
+        t0 = time.perf_counter()
+        for q in ticks:
+            data.ctrl[idx.joint_act] = q
+            mujoco.mj_step(model, data, nstep=env.substeps)
+        raw_s = time.perf_counter() - t0
+        ratios.append(raw_s / env_s)
+        env_sps.append(steps / env_s)
+    sps = float(np.median(env_sps))
+    return {"sim_env_steps_per_s": sps, "sim_env_vs_raw_ratio": float(np.median(ratios)),
+            "sim_env_vs_raw_ratio_min": float(np.min(ratios)), "sim_realtime_factor": sps * env.cfg.rates.policy_period_s}
+
+
+def bench_training(timesteps: int = 16_384, env_steps_per_s: float | None = None) -> dict:
+    """A short real PPO run (policies/train.py: 4 subprocess environments, the shipped hyperparameters),
+    against what two cores of bare environment steps would give."""
+    from policies.train import main as train
 
     with tempfile.TemporaryDirectory() as tmp:
-        run = run_harness(out_dir=tmp, record=False, controller="los", path="line:y=0.5", duration=duration_s)
-    ct = run.daemon.stats.compute
-    budget_ms = 1e3 / run.cfg.rates.tick_hz
-    return {"tick_count": int(ct.n), "tick_p50_ms": ct.percentile(50), "tick_p99_ms": ct.percentile(99),
-            "tick_max_ms": ct.max_ms, "tick_p99_vs_budget": ct.percentile(99) / budget_ms,
-            "tick_deadline_misses": int(run.daemon.stats.deadline_misses)}
+        summary = train(["--timesteps", str(timesteps), "--out", tmp, "--no-export", "--checkpoint-every",
+                         str(10 * timesteps)])
+    sps = float(summary["steps_per_s"])
+    out = {"train_steps_per_s": sps, "train_1M_steps_min": 1e6 / sps / 60.0}
+    if env_steps_per_s:
+        out["train_vs_two_cores_of_env_steps"] = sps / (2.0 * env_steps_per_s)
+    return out
+
+
+def check_targets(figures: dict) -> list[tuple[str, str, float, float, bool, str]]:
+    rows = []
+    for key, op, bound, what in TARGETS:
+        v = figures.get(key, math.nan)
+        ok = (v <= bound) if op == "<=" else (v >= bound)
+        rows.append((key, op, bound, v, bool(ok), what))
+    return rows
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sim_harness.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="build/bench.json")
+    parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, not figures to report)")
     args = parser.parse_args(argv)
-    figures = {}
-    for name, fn in (("simulator", bench_simulator), ("localisation", bench_localization),
-                     ("policy", bench_policy), ("tick rest", bench_tick_rest), ("whole tick", bench_whole_tick)):
-        print(f"[bench] {name} …", flush=True)
+    quick = args.quick
+    figures: dict = {}
+    sections = [
+        ("harness run + localisation replay", lambda: bench_harness_and_localisation(8.0 if quick else 60.0)),
+        ("localisation, noisy synthetic frames", bench_synthetic_detection),
+        ("policy inference", lambda: bench_policy(300 if quick else 3000)),
+        ("gait, servo frame, write", lambda: bench_tick_rest(300 if quick else 3000)),
+        ("simulator", lambda: bench_simulator(5.0 if quick else 30.0, 1 if quick else 3)),
+        ("training", lambda: bench_training(2048 if quick else 16_384, figures.get("sim_env_steps_per_s"))),
+    ]
+    for name, fn in sections:
+        print(f"[bench] {name} …", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
         figures.update(fn())
+        print(f"[bench] {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    targets = check_targets(figures)
+    figures["targets_met"] = all(r[4] for r in targets)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump(figures, fh, indent=2, sort_keys=True)
     width = max(map(len, figures))
     for k, v in figures.items():
-        print(f"  {k:<{width}}  {v:10.3f}")
+        print(f"  {k:<{width}}  {v:12.4f}" if isinstance(v, float) else f"  {k:<{width}}  {v!s:>12}")
+    print("\ntargets:")
+    for key, op, bound, v, ok, what in targets:
+        print(f"  {'met    ' if ok else 'NOT MET'}  {key} = {v:.3f} (target {op} {bound}): {what}")
     print(f"written {args.out}")
-    return 0
+    return 0 if figures["targets_met"] or quick else 1
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ Fault hooks (plain attributes and methods, flipped by sim_harness.faults between
 """
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 import random
 import re
 import time
@@ -32,6 +34,22 @@ from firmware_py.devices.base import Camera, Frame
 _BOARD = re.compile(r"^board\d+_tag(\d+)$")
 _HIDDEN_GROUP = 5  # MuJoCo's default scene option renders geom groups 0-2 only
 _NOISE_PLANES = 4
+
+
+def noise_planes(width: int, height: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 2, size=(_NOISE_PLANES, height, width, 3), dtype=np.uint8)
+
+
+def render_bgr(renderer, data, camera_id: int, noise: np.ndarray | None, index: int, out=None) -> np.ndarray:
+    """One BGR frame (as OpenCV delivers) of `data` through `camera_id`, with noise plane `index` XOR-ed in."""
+    renderer.update_scene(data, camera=camera_id)
+    rgb = renderer.render()
+    if out is None:
+        out = np.empty_like(rgb)
+    out[...] = rgb[:, :, ::-1]
+    if noise is not None:
+        np.bitwise_xor(out, noise[index % _NOISE_PLANES], out=out)
+    return out
 
 
 class RenderedCamera(Camera):
@@ -47,10 +65,8 @@ class RenderedCamera(Camera):
         self.frames_dropped = 0
         self.frames_frozen = 0
         self.rng = random.Random(seed)
-        self._noise = None
-        if sensor_noise:
-            gen = np.random.default_rng(seed)
-            self._noise = gen.integers(0, 2, size=(_NOISE_PLANES, height, width, 3), dtype=np.uint8)
+        self._noise = noise_planes(width, height, seed) if sensor_noise else None
+        self.seed = seed
         # the tag face of each marker board (the textured geom), by tag id, with its normal geom group
         self._tag_geoms: dict[int, list[int]] = {}
         for g in range(model.ngeom):
@@ -101,10 +117,7 @@ class RenderedCamera(Camera):
             image = self._last_image
             self.frames_frozen += 1
         else:
-            self._renderer.update_scene(self.data, camera=self.camera_id)
-            image = np.ascontiguousarray(self._renderer.render()[:, :, ::-1])  # BGR, as OpenCV delivers
-            if self._noise is not None:
-                np.bitwise_xor(image, self._noise[self.frames_rendered % _NOISE_PLANES], out=image)
+            image = render_bgr(self._renderer, self.data, self.camera_id, self._noise, self.frames_rendered)
             self.frames_rendered += 1
             self._last_image = image
         self.frame_id += 1
@@ -120,3 +133,111 @@ class RenderedCamera(Camera):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class AsyncRenderedCamera(RenderedCamera):
+    """The camera twin for real-time runs: frames are rendered in a worker process, so the loop's process never
+    waits the ~15–65 ms a software-rendered frame takes, and a frame arrives the render time after its
+    exposure, stamped with the exposure time — like a real camera, whose frames come with latency.
+
+    The worker has its own copy of the model; each request carries the pose (qpos) at exposure and the tag
+    faces' geom groups (occlusion faults). It renders with one llvmpipe thread (LP_NUM_THREADS=1): the
+    other core is the loop's. A frame falling due while the previous one is still rendering is dropped, as a
+    camera that cannot keep up would drop it (counted in frames_dropped_busy). Fault hooks as in
+    RenderedCamera; a frozen camera repeats the last image without rendering.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._proc = None
+        self._conn = None
+        self._buffer = None
+        self._in_flight: tuple[int, float] | None = None  # (request number, exposure time)
+        self._requests = 0
+        self.frames_dropped_busy = 0
+        self._groups = sorted(self._geom_group)
+
+    def open(self) -> None:
+        ctx = mp.get_context("spawn")  # never fork a process that holds a GL context
+        shared = ctx.RawArray("B", self.height * self.width * 3)  # the frame, written by the worker
+        self._buffer = np.frombuffer(shared, dtype=np.uint8).reshape(self.height, self.width, 3)
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_render_worker, name="camera-twin-render", daemon=True,
+                                 args=(child, self.model, self.camera_id, self.width, self.height, shared,
+                                       self.seed if self._noise is not None else None))
+        self._proc.start()
+        child.close()
+        if self._conn.recv() != "ready":  # the worker's renderer is up (EGL context, textures uploaded)
+            raise RuntimeError("camera twin render worker failed to start")
+        self._next_s = self.clock()
+
+    def capture(self) -> None:
+        if self._proc is None:
+            return
+        if self._in_flight is not None and self._conn.poll():
+            self._conn.recv()
+            _, exposed_s = self._in_flight
+            self._in_flight = None
+            image = self._buffer.copy()
+            self.frames_rendered += 1
+            self._last_image = image
+            self.frame_id += 1
+            self._pending = Frame(image=image, stamp_s=exposed_s, frame_id=self.frame_id)
+        now = self.clock()
+        if now + 1e-9 < self._next_s:
+            return
+        self._next_s += self.period_s
+        if self._next_s <= now:
+            self._next_s = now + self.period_s
+        if self.drop_frames or (self.drop_rate > 0.0 and self.rng.random() < self.drop_rate):
+            self.frames_dropped += 1
+        elif self.frozen and self._last_image is not None:
+            self.frames_frozen += 1
+            self.frame_id += 1
+            self._pending = Frame(image=self._last_image, stamp_s=now, frame_id=self.frame_id)
+        elif self._in_flight is not None:
+            self.frames_dropped_busy += 1
+        else:
+            groups = np.array([self.model.geom_group[g] for g in self._groups], dtype=np.int32)
+            self._conn.send((self._requests, self.data.qpos.copy(), self._groups, groups))
+            self._in_flight = (self._requests, now)
+            self._requests += 1
+
+    def close(self) -> None:
+        if self._proc is not None:
+            try:
+                self._conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            self._proc.join(timeout=5.0)
+            if self._proc.is_alive():
+                self._proc.kill()
+            self._conn.close()
+            self._proc = None
+        self._buffer = None
+
+
+def _render_worker(conn, model, camera_id: int, width: int, height: int, shared, noise_seed) -> None:
+    """Render requests until told to stop or the parent goes away (its end of the pipe closes)."""
+    os.environ["LP_NUM_THREADS"] = "1"  # before the GL context exists: llvmpipe reads it at start-up
+    out = np.frombuffer(shared, dtype=np.uint8).reshape(height, width, 3)
+    noise = noise_planes(width, height, noise_seed) if noise_seed is not None else None
+    data = mujoco.MjData(model)
+    renderer = mujoco.Renderer(model, height, width)
+    try:
+        conn.send("ready")
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                break
+            if msg is None:
+                break
+            seq, qpos, geoms, groups = msg
+            data.qpos[:] = qpos
+            model.geom_group[geoms] = groups
+            mujoco.mj_forward(model, data)
+            render_bgr(renderer, data, camera_id, noise, seq, out=out)
+            conn.send(seq)
+    finally:
+        renderer.close()

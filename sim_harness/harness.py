@@ -20,16 +20,17 @@ import numpy as np
 import yaml
 
 from firmware_py.config import Config, load_config
-from firmware_py.daemon.clock import SimClock
+from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
 from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.daemon.session import open_session
+from firmware_py.daemon.timing import TickPacer
 from firmware_py.devices.dynamixel import PanCalibration
 from firmware_py.devices.maestro import JointCalibration
 from firmware_py.paths import PathTracker, parse_path
 from sim_harness import model as sim
-from sim_harness.camera_twin import RenderedCamera
+from sim_harness.camera_twin import AsyncRenderedCamera, RenderedCamera
 from sim_harness.faults import FaultScheduler, parse_faults
 from sim_harness.twins import Ax12aTwin, MaestroTwin
 
@@ -84,7 +85,10 @@ def _sim_calibrations(cfg: Config) -> list[JointCalibration]:
 
 class Harness:
     def __init__(self, cfg: Config, config_path: str, out_dir: str | None = None, record: bool = True,
-                 log_stream=None):
+                 log_stream=None, realtime: bool = False):
+        """`realtime`: the loop is paced at the tick rate on the wall clock (TickPacer, as the daemon paces
+        itself on the robot) and frames are rendered in a worker process, arriving with the render time as
+        latency (AsyncRenderedCamera); otherwise lock-step, as fast as it goes, deterministic."""
         if cfg.harness is None:
             raise ValueError(f"{cfg.source}: a harness config needs a `harness` section")
         self.cfg = cfg
@@ -108,8 +112,10 @@ class Harness:
         self.bus_twin = MaestroTwin(crc_enabled=cfg.devices.joints.crc, link_path=os.path.join(self._link_dir, "maestro"))
         self.sim_cals = _sim_calibrations(cfg)
         h = cfg.harness
-        self.camera = RenderedCamera(self.model, self.data, self.idx.camera, h.render_width, h.render_height,
-                                     h.render_fps, self.clock.now, seed=h.seed)
+        self.realtime = realtime
+        camera_cls = AsyncRenderedCamera if realtime else RenderedCamera
+        self.camera = camera_cls(self.model, self.data, self.idx.camera, h.render_width, h.render_height,
+                                 h.render_fps, self.clock.now, seed=h.seed)
         controller = build_controller(cfg)
         devices = build_devices(cfg, self.clock.now, camera=self.camera, pan_port=self.pan_twin.port_path,
                                 joints_port=self.bus_twin.port_path)
@@ -186,23 +192,34 @@ class Harness:
         self.clock.advance(self.tick_s)
         self._record_truth()
 
-    def run(self, realtime: bool = False) -> HarnessRun:
+    def run(self, on_tick=None) -> HarnessRun:
+        """Until the daemon finishes or the configured duration; `on_tick(harness)` after every tick."""
         wall0 = time.perf_counter()
         self.daemon.open()
         self._record_truth()
         duration = self.cfg.harness.duration_s
+        # real time: the same pacer as the daemon's own loop, on the host's monotonic clock
+        host = MonotonicClock()
+        self.pacer = TickPacer(self.tick_s, host.now, host.sleep_until) if self.realtime else None
         try:
+            if self.pacer is not None:
+                self.pacer.start()
             while not self.daemon.finished and self.clock.now() < duration - 1e-9:
-                t_wall = time.perf_counter()
                 self.tick()
-                if realtime:
-                    time.sleep(max(0.0, self.tick_s - (time.perf_counter() - t_wall)))
+                if on_tick is not None:
+                    on_tick(self)
+                if self.pacer is not None:
+                    self.pacer.wait()
             if not self.daemon.finished:
                 self.daemon.go_safe("harness duration reached", code=0)
                 self._apply_commands()
         finally:
             summary = harness_summary(self.cfg, self.truth, self.daemon.summary())
             summary["faults_injected"] = self.faults.injected(self)
+            if self.pacer is not None:  # how late each tick started against its 50 Hz schedule
+                summary["tick_start_late_p99_ms"] = self.pacer.lateness.percentile(99)
+                summary["tick_start_late_max_ms"] = self.pacer.lateness.max_ms
+                summary["tick_slots_skipped"] = self.pacer.skipped
             if self.session is not None:
                 self.session.finish(summary)
             self.close()
@@ -210,7 +227,7 @@ class Harness:
         return HarnessRun(self.cfg, self.daemon, self.truth, run_dir, time.perf_counter() - wall0, summary)
 
     def close(self) -> None:
-        self.daemon.dev.close_all()
+        self.daemon.dev.close_all()  # the camera twin too (its render worker, in real time)
         self.daemon.loc.close()
         self.pan_twin.close()
         self.bus_twin.close()
@@ -223,7 +240,7 @@ class Harness:
 def run_harness(config_path: str = DEFAULT_CONFIG, out_dir: str | None = None, record: bool = True,
                 realtime: bool = False, log_stream=None, **overrides) -> HarnessRun:
     cfg = with_overrides(load_config(config_path), **overrides)
-    return Harness(cfg, config_path, out_dir, record, log_stream).run(realtime=realtime)
+    return Harness(cfg, config_path, out_dir, record, log_stream, realtime).run()
 
 
 def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:

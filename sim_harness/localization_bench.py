@@ -94,7 +94,7 @@ def replay(cfg, log: LocalizerCalls) -> dict:
     baseline = pupil_apriltags.Detector(families=ours.marker_map.tag_family)  # the defaults a user gets
     camera_params = (intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)  # AprilTag's pixel-centre convention
     t_ours, t_base, corner_diff, pose_dxy, pose_dyaw = [], [], [], [], []
-    only_base = only_ours = both = 0
+    only_base = only_ours = both = full_scans = 0
     n = 0
     for call in log.calls:
         if call[0] == "pan_command":
@@ -112,6 +112,7 @@ def replay(cfg, log: LocalizerCalls) -> dict:
             base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
                                                          camera_params, size))
         n += 1
+        full_scans += ours.detector.last_path == "full"
         t_ours.append(to)
         t_base.append(tb)
         mine = {d.id: d for d in ours.last_detections}
@@ -134,6 +135,7 @@ def replay(cfg, log: LocalizerCalls) -> dict:
         "loc_ours_p50_ms": pct(t_ours, 50), "loc_ours_p99_ms": pct(t_ours, 99), "loc_ours_max_ms": max(t_ours),
         "loc_speedup_p50": pct(t_base, 50) / pct(t_ours, 50),
         "loc_in_run_p50_ms": pct(log.update_ms, 50), "loc_in_run_p99_ms": pct(log.update_ms, 99),
+        "loc_full_scans": full_scans,  # frames ours searched whole (first frame, lost view, pan swing)
         "loc_tags_both": both, "loc_tags_only_full_frame": only_base, "loc_tags_only_ours": only_ours,
         "loc_corner_diff_p99_px": pct(corner_diff, 99), "loc_corner_diff_max_px": max(corner_diff, default=math.nan),
         "loc_pose_poses_compared": len(pose_dxy),

@@ -1,9 +1,10 @@
 """`make soak`: the daemon in the harness at real time for a long run (default 10 min).
 
 Figures: deadline misses (ticks whose compute exceeded the period), tick-start jitter (how late each tick
-starts against its fixed 50 Hz schedule; p50/p99/max), and the growth of the process's resident memory
-after the first minute. The robot follows the paper's circle lap after lap (LOS unless a policy is given).
-The harness's own ground-truth lists are trimmed as it goes: the soak measures the daemon, not them.
+starts against its fixed 50 Hz schedule, paced by the daemon's own TickPacer; p50/p99/max), and the growth
+of the process's resident memory after the first minute. Frames are rendered in a worker process
+(AsyncRenderedCamera), so they arrive with latency, as a real camera's do. The robot follows the paper's
+circle lap after lap (LOS unless a policy is given). The harness's own ground-truth lists are trimmed as it goes: the soak measures the daemon, not them.
 """
 from __future__ import annotations
 
@@ -12,10 +13,8 @@ import json
 import os
 import sys
 import tempfile
-import time
 
 from firmware_py.config import load_config
-from firmware_py.daemon.timing import TickTimes
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 PAGE_MB = os.sysconf("SC_PAGE_SIZE") / 1e6
@@ -29,53 +28,40 @@ def rss_mb() -> float:
 def soak(duration_s: float, controller: str = "los", policy: str | None = None, out_dir: str | None = None,
          warmup_s: float = 60.0) -> dict:
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, policy=policy, path="circle:r=2",
-                         start=[-0.25, 2.0, 3.1416], duration=duration_s + 5, target_distance=1e5)
+                         start=[-0.25, 2.0, 3.1416], duration=duration_s, target_distance=1e5)
     out_dir = out_dir or tempfile.mkdtemp(prefix="soak-")
-    h = Harness(cfg, DEFAULT_CONFIG, out_dir, True, sys.stderr)
-    h.daemon.open()
-    n = int(round(duration_s / h.tick_s))
-    jitter, late_starts, rss = TickTimes(), 0, []
-    next_t = time.perf_counter()
-    try:
-        for k in range(n):
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            start = time.perf_counter()
-            lag_ms = (start - next_t) * 1e3
-            jitter.add(max(0.0, lag_ms))
-            late_starts += lag_ms > 1.0
-            h.tick()
-            for lst in vars(h.truth).values():  # bounded bookkeeping
-                if len(lst) > 1000:
-                    del lst[:-500]
-            if k % int(10 / h.tick_s) == 0:
-                rss.append((k * h.tick_s, rss_mb()))
-            next_t += h.tick_s
-            if time.perf_counter() > next_t + h.tick_s:  # hopelessly behind: re-anchor, never burst
-                next_t = time.perf_counter()
-        h.daemon.go_safe("soak finished", code=0)
-    finally:
-        summary = h.daemon.summary()
-        if h.session is not None:
-            h.session.finish(summary)
-        h.close()
+    h = Harness(cfg, DEFAULT_CONFIG, out_dir, True, sys.stderr, realtime=True)
+    every = int(round(10.0 / h.tick_s))
+    rss: list[tuple[float, float]] = []
+
+    def on_tick(harness) -> None:
+        for lst in vars(harness.truth).values():  # the harness's own bookkeeping stays bounded: the soak
+            if len(lst) > 1000:                   # measures the daemon, not it
+                del lst[:-500]
+        if harness.daemon.tick_index % every == 1:
+            rss.append((harness.clock.now(), rss_mb()))
+
+    run = h.run(on_tick=on_tick)
+    summary = run.summary
     base = next((m for t, m in rss if t >= warmup_s), rss[0][1])
     return {
         "soak_duration_s": duration_s,
-        "soak_ticks": summary["ticks"],
+        "soak_ticks": summary["daemon"]["ticks"],
         "soak_deadline_misses": summary["deadline_misses"],
         "soak_tick_p99_ms": summary["tick_p99_ms"],
-        "soak_jitter_p50_ms": jitter.percentile(50),
-        "soak_jitter_p99_ms": jitter.percentile(99),
-        "soak_jitter_max_ms": jitter.max_ms,
-        "soak_late_starts_over_1ms": late_starts,
+        "soak_tick_max_ms": summary["daemon"].get("tick_max_ms"),
+        "soak_jitter_p50_ms": h.pacer.lateness.percentile(50),
+        "soak_jitter_p99_ms": h.pacer.lateness.percentile(99),
+        "soak_jitter_max_ms": h.pacer.lateness.max_ms,
+        "soak_slots_skipped": h.pacer.skipped,
+        "soak_frames_rendered": h.camera.frames_rendered,
+        "soak_frames_dropped_render_busy": h.camera.frames_dropped_busy,
         "soak_rss_start_mb": base,
         "soak_rss_end_mb": rss[-1][1],
         "soak_rss_growth_mb": rss[-1][1] - base,
         "soak_final_state": summary["final_state"],
         "soak_progress_m": summary["progress_m"],
-        "soak_run_dir": str(h.session.run_dir.path) if h.session and h.session.run_dir else None,
+        "soak_run_dir": run.run_dir,
     }
 
 

@@ -57,6 +57,7 @@ def test_open_writes_eeprom_only_when_it_differs(pan, twin, calibration):
 @pytest.mark.parametrize("angle", [0.0, 0.3, -1.2, math.radians(140), -math.radians(140)])
 def test_set_goal_reaches_twin_through_calibration(pan, twin, calibration, angle):
     pan.set_goal(angle)
+    twin.sync()  # the goal write does not wait for the servo's status packet: let the twin take it
     expected_ticks = round(calibration.zero_ticks + calibration.direction * angle * TICKS_PER_RAD)
     assert twin.register("goal_position") == expected_ticks
     assert twin.goal_angle_rad == pytest.approx(angle, abs=0.5 / TICKS_PER_RAD)
@@ -65,10 +66,13 @@ def test_set_goal_reaches_twin_through_calibration(pan, twin, calibration, angle
 
 def test_set_goal_with_speed(pan, twin):
     pan.set_goal(0.2, speed_rad_s=1.5)
+    twin.sync()
     assert twin.moving_speed_rad_s == pytest.approx(1.5, rel=0.01)
     pan.set_goal(0.2, speed_rad_s=1e-4)  # must not round to 0, which would mean full speed
+    twin.sync()
     assert twin.register("moving_speed") == 1
     pan.set_goal(0.2, speed_rad_s=100.0)
+    twin.sync()
     assert twin.register("moving_speed") == 1023
 
 
@@ -99,6 +103,7 @@ def test_torque(pan, twin):
 def test_goal_then_ideal_servo_round_trip(pan, twin):
     pan.torque(True)
     pan.set_goal(0.9)
+    twin.sync()
     twin.snap_to_goal()
     assert pan.read_angle() == pytest.approx(0.9, abs=0.5 / TICKS_PER_RAD)
 
@@ -119,11 +124,22 @@ def test_timeout_when_twin_stops_answering(twin, calibration):
     twin.drop_replies = True
     with pytest.raises(DeviceTimeout):
         pan.read_angle()
+    pan.set_goal(0.1)  # the goal write waits for no status packet: nothing to time out on ...
     with pytest.raises(DeviceTimeout):
-        pan.set_goal(0.1)
+        pan.read_angle()  # ... the next read does (the loop reads the angle every tick)
     twin.drop_replies = False
     pan.read_angle()
     pan.close()
+
+
+def test_goal_write_status_is_drained_before_the_next_read(pan, twin):
+    """The unread status packet of a goal write must not be taken for the next read's reply."""
+    twin.set_present(-0.4)
+    for angle in (0.1, 0.2, 0.3):
+        pan.set_goal(angle)
+        assert pan.read_angle() == pytest.approx(-0.4, abs=0.5 / TICKS_PER_RAD)  # at once, no sync
+    twin.sync()
+    assert twin.goal_angle_rad == pytest.approx(0.3, abs=0.5 / TICKS_PER_RAD)
 
 
 def test_unplug_is_disconnected(pan, twin):

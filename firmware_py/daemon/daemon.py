@@ -13,8 +13,8 @@ import numpy as np
 from firmware_py.config import Config
 from firmware_py.controllers.base import ControlInput, Controller, ControllerFault, ControlOutput
 from firmware_py.daemon.recovery import DeviceHealth, FaultLog
-from firmware_py.daemon.head_track import HeadTrack
-from firmware_py.daemon.timing import TickTimes
+from firmware_py.daemon.head_track import HeadTrack, PanHistory
+from firmware_py.daemon.timing import TickPacer, TickTimes
 from firmware_py.daemon.states import TERMINAL, State, StateMachine
 from firmware_py.devices.base import (
     Camera,
@@ -92,6 +92,7 @@ class Daemon:
         self.pan_cmd_rad = 0.0
         self.fix = None  # the newest head pose from a marker
         self.track = HeadTrack()  # ... carried forward to the present between fixes
+        self.pan_history = PanHistory()
         self.mean_yaw_at_fix = 0.0
         self.output = ControlOutput(gait_offset_rad=0.0)
         self.path_state: PathState | None = None
@@ -146,16 +147,14 @@ class Daemon:
     def run(self, max_duration_s: float | None = None) -> int:
         """Real-time mode: tick at the configured rate until a terminal state, a stop request or the limit."""
         t_start = self.clock.now()
-        next_t = t_start
+        self.pacer = TickPacer(self.tick_period_s, self.clock.now, self.clock.sleep_until)
+        self.pacer.start()
         while not self.finished:
             if max_duration_s is not None and self.clock.now() - t_start >= max_duration_s:
                 self.go_safe("run duration reached", code=0)
                 break
             self.tick()
-            next_t += self.tick_period_s
-            if self.clock.now() > next_t:  # the tick overran its slot: skip, never burst to catch up
-                next_t = self.clock.now()
-            self.clock.sleep_until(next_t)
+            self.pacer.wait()
         return self.exit_code
 
     # --------------------------------------------------------------------------------------------- ticking
@@ -191,10 +190,11 @@ class Daemon:
         elif self.pan_meas_rad is None:  # no reading yet: the pan holds the goal last sent
             self.pan_meas_rad = self.pan_cmd_rad
         pan_now = self.pan_meas_rad
+        self.pan_history.add(t, pan_now)
         self.frame_id = frame.frame_id if frame is not None else None
         if frame is not None:
             self.stats.frames += 1
-            fix = self.loc.update(frame, pan_now)
+            fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
             if fix is not None:
                 self.stats.fixes += 1
                 self.fix = fix

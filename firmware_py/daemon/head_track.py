@@ -6,6 +6,8 @@ A fix is up to one camera period old (100 ms at 10 fps, 33 ms at 30 fps): at 0.2
 """
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 
@@ -34,3 +36,35 @@ class HeadTrack:
         if age <= 0 or age > self.max_extrapolate_s:
             return self.xy.copy()
         return self.xy + self.velocity * age
+
+
+class PanHistory:
+    """The pan angles measured over the last `span_s`, to know where the pan was when a frame was exposed.
+
+    A camera delivers a frame some time after its exposure (a D435i at 640×480: tens of ms; the realtime
+    harness: the render time), and the pan keeps turning meanwhile — at up to 6 rad/s during a board
+    handover. The frame's own stamp picks the pan angle for the pose, interpolated between readings.
+    """
+
+    def __init__(self, span_s: float = 0.5):
+        self.span_s = float(span_s)
+        self._t: list[float] = []
+        self._a: list[float] = []
+
+    def add(self, t_s: float, angle_rad: float) -> None:
+        self._t.append(float(t_s))
+        self._a.append(float(angle_rad))
+        while self._t[-1] - self._t[0] > self.span_s:
+            del self._t[0], self._a[0]
+
+    def at(self, t_s: float) -> float | None:
+        """The angle at t_s (interpolated; the nearest end outside the span); None before any reading."""
+        if not self._t:
+            return None
+        if t_s >= self._t[-1]:
+            return self._a[-1]
+        if t_s <= self._t[0]:
+            return self._a[0]
+        i = bisect.bisect_right(self._t, t_s)
+        t0, t1, a0, a1 = self._t[i - 1], self._t[i], self._a[i - 1], self._a[i]
+        return a0 + (a1 - a0) * (t_s - t0) / (t1 - t0) if t1 > t0 else a1

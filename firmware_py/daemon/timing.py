@@ -29,3 +29,42 @@ class TickTimes:
         rank = max(1, int(np.ceil(q / 100.0 * self.n)))
         idx = int(np.searchsorted(np.cumsum(self.counts), rank))
         return min((idx + 1) * BIN_MS, self.max_ms)
+
+
+class TickPacer:
+    """Fixed-rate ticks on absolute deadlines (start + k·period), so the rate never drifts with the time each
+    tick takes; a tick that overran its slot moves the schedule on (skip, never burst to catch up).
+
+    `wait()` sleeps until the next deadline and returns how late (ms) the caller then is against it: the
+    tick-start jitter. `spin_s`: the last stretch before a deadline is waited out polling the clock, not
+    sleeping, because a sleeping thread wakes a scheduler tick late now and then (0 = sleep all the way).
+    """
+
+    def __init__(self, period_s: float, now, sleep_until, spin_s: float = 0.0):
+        self.period_s, self.now, self.sleep_until, self.spin_s = float(period_s), now, sleep_until, float(spin_s)
+        self.next_s: float | None = None
+        self.lateness = TickTimes()
+        self.skipped = 0  # deadlines given up because a tick overran
+
+    def start(self) -> None:
+        self.next_s = self.now()
+
+    def wait(self) -> float:
+        """Call after each tick: sleeps to the next deadline; returns the lateness (ms) at wake-up."""
+        if self.next_s is None:
+            self.start()
+        self.next_s += self.period_s
+        now = self.now()
+        if now > self.next_s:  # overran: this deadline is gone; start the next tick now
+            self.skipped += 1
+            self.next_s = now
+            return 0.0
+        if self.spin_s > 0.0:
+            self.sleep_until(self.next_s - self.spin_s)
+            while self.now() < self.next_s:
+                pass
+        else:
+            self.sleep_until(self.next_s)
+        late_ms = max(0.0, (self.now() - self.next_s) * 1e3)
+        self.lateness.add(late_ms)
+        return late_ms

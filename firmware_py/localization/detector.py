@@ -276,28 +276,30 @@ class TagDetector:
                    focus_id: int | None = None, expected_corners_px: dict[int, np.ndarray] | None = None,
                    expected_margin_px: float = 32.0, full_frame: bool = False) -> list[Detection]:
         """Detect every tag seen last time, each in its own crop (overlapping crops merged), then the tags
-        `expected_corners_px` predicts but that were not found (id → corners where the last pose put them,
-        e.g. mapped tags that pose has in view).
+        `expected_corners_px` predicts but that were not found (id → corners where the caller's pose
+        prediction puts them in this frame, e.g. the mapped tags in view).
 
-        The predictions are moved by the median image shift of the tags found again: between frames the
-        view mostly turns (head swing, pan), which moves every tag by about the same pixels, so a
-        tag entering the view is found on its first frame without a full scan. Their crops get at least
-        `expected_margin_px`. Falls back to the full frame when nothing was found, when the focus marker
-        was not found although it was searched for or predicted in view (with `expected_corners_px` given, a
-        focus marker the last pose puts out of view — the pan still turning to it — is not scanned for),
-        every `full_frame_every` calls, or when `full_frame` (the caller knows the view has jumped).
+        A tag seen last time is searched where the prediction puts it, else where it was. The remaining
+        predictions are then moved by the median image shift of the tags found against where they were
+        searched (what the prediction got wrong is mostly a turn of the view, which moves every tag by
+        about the same pixels), and searched with at least `expected_margin_px`. Falls back to the full
+        frame when nothing was found, when the focus marker was not found although it was searched for or
+        predicted in view (a focus marker predicted out of view — the pan still turning to it — is not
+        scanned for), every `full_frame_every` calls, or when `full_frame`.
         """
         gray = self._check(gray, intrinsics)
         self._calls += 1
         h, w = gray.shape[:2]
         periodic = full_frame or (self.full_frame_every > 0 and self._calls % self.full_frame_every == 0)
+        expected = expected_corners_px or {}
         dets: dict[int, Detection] = {}
-        if self._last and not periodic:
-            self._search(gray, intrinsics, tag_size_m, self._last, None, dets)
+        anchors = {i: expected.get(i, c) for i, c in self._last.items()}
+        if anchors and not periodic:
+            self._search(gray, intrinsics, tag_size_m, anchors, None, dets)
             self.last_path = "roi"
-        todo = {i: c for i, c in (expected_corners_px or {}).items() if i not in dets}
-        if dets and todo:
-            moved = np.array([(dets[i].corners_px - c).mean(axis=0) for i, c in self._last.items() if i in dets])
+        todo = {i: c for i, c in expected.items() if i not in dets}
+        if dets and todo and not periodic:
+            moved = np.array([(dets[i].corners_px - c).mean(axis=0) for i, c in anchors.items() if i in dets])
             shift = np.sort(moved, axis=0)[len(moved) // 2] if len(moved) else np.zeros(2)  # (upper) median
             todo = {i: c + shift for i, c in todo.items() if _inside(c + shift, w, h)}
             self._search(gray, intrinsics, tag_size_m, todo, expected_margin_px, dets)
@@ -305,7 +307,7 @@ class TagDetector:
             ok = bool(dets)
         else:  # a full scan only where it can find the focus marker: not while the pose puts it out of view
             ok = bool(dets) and expected_corners_px is not None and focus_id not in todo
-        if not ok:
+        if not ok or periodic:
             dets = {d.id: d for d in self._detect_region(gray, intrinsics, tag_size_m, (0, 0, w, h),
                                                          self.quad_decimate)}
             self.last_path = "full"

@@ -274,16 +274,22 @@ class LocalizationEstimator:
                              tuple(r[0].id for r in rows), sol.yaw_sigma_rad, sol.xy_sigma_m)
         return self.last
 
-    def expected_corners_px(self, min_side_px: float = 12.0, slack_px: float = 0.0) -> dict[int, np.ndarray]:
-        """Where the last solution puts each mapped tag in the image (id → corners), for the tags that
-        would be wholly in view, facing the camera and at least `min_side_px` across: the detector
-        searches there, so a tag entering the view joins the pose on its first frame. `slack_px` widens
-        the view on every side: tags just outside it may be inside by the next frame (the pan turns the
-        view by up to ~100 px between frames), and the detector, which sees where the tags it found again
-        have moved, keeps those that are then inside."""
+    def expected_corners_px(self, min_side_px: float = 12.0, slack_px: float = 0.0, stamp_s: float | None = None,
+                            pan_rad: float | None = None) -> dict[int, np.ndarray]:
+        """Where each mapped tag should be in the image (id → corners), for the tags that would be wholly in
+        view, facing the camera and at least `min_side_px` across: the detector searches there, so a tag
+        entering the view joins the pose on its first frame. The camera pose is the last solution's, or,
+        given the next frame's `stamp_s` and pan angle, the pose carried on to it (_carried_start): the pan
+        turns the view by up to 0.6 rad between frames while it hands over between boards, which only the
+        pan angle predicts. `slack_px` widens the view on every side: tags just outside may be inside after
+        all, and the detector, which sees where the tags it found have moved, keeps those that are."""
         sol, k = self.last_solution, self.intrinsics
         if sol is None or k.width is None:
             return {}
+        cam_xyz, cam_yaw = sol.camera_xyz_m, sol.camera_yaw_rad
+        if stamp_s is not None and pan_rad is not None and self._history:
+            x, y, z, cam_yaw = self._carried_start(stamp_s, pan_rad)
+            cam_xyz = np.array([x, y, z])
         if self._map_corners is None:  # every mapped tag's world corners and facing direction, once
             ms = list(self.marker_map.markers.values())
             self._map_corners = (np.array([m.id for m in ms]), np.array([
@@ -291,12 +297,12 @@ class LocalizationEstimator:
                 np.array([[math.cos(m.facing_yaw_rad), math.sin(m.facing_yaw_rad)] for m in ms]),
                 np.array([m.position_m[:2] for m in ms]))
         ids, corners, facing, centres = self._map_corners
-        to_cam = sol.camera_xyz_m[:2] - centres
+        to_cam = cam_xyz[:2] - centres
         # seen from behind or too edge-on (> ~78° off its normal) to decode
         ok = np.einsum("ij,ij->i", to_cam, facing) > 0.2 * np.linalg.norm(to_cam, axis=1)
         if not ok.any():
             return {}
-        px, depth = project_level(corners[ok].reshape(-1, 3), sol.camera_xyz_m, sol.camera_yaw_rad,
+        px, depth = project_level(corners[ok].reshape(-1, 3), cam_xyz, cam_yaw,
                                   (k.fx, k.fy, k.cx, k.cy))
         px, depth = px.reshape(-1, 4, 2), depth.reshape(-1, 4)
         # all tags at once (a per-tag loop of small numpy calls cost 0.3 ms a frame): wholly in view with

@@ -9,14 +9,12 @@ holds one object and the harness and the robot build it from the same config key
 from __future__ import annotations
 
 from .detector import TagDetector
-from .geometry import wrap_angle
 from .estimator import HeadGeometry, HeadPose, LocalizationEstimator, search_pan_angle
 from .intrinsics import CameraIntrinsics, load_intrinsics
 from .marker_map import MarkerMap, load_marker_map
 
 
-EXPECTED_SLACK_PX = 160.0  # tags this far outside the last view are predicted too: the view moves
-MAX_ROI_PAN_STEP_RAD = 0.1  # ≈ 60 px at 640×480 (f ≈ 615 px); ROI crops keep ≥ 24 px of margin
+EXPECTED_SLACK_PX = 48.0  # tags this far outside the predicted view are searched too, if the found ones say so
 
 
 class Localizer:
@@ -29,7 +27,6 @@ class Localizer:
         self._ids: list[int] = []
         self.last_detections: list = []  # every tag found in the last frame (Detection)
         self._sweep_start = (0.0, 1)
-        self._last_pan: float | None = None  # pan angle at capture of the last frame
 
     def update(self, frame, pan_angle_at_capture_rad: float,
                head_yaw_prior: tuple[float, float] | None = None) -> HeadPose | None:
@@ -38,16 +35,13 @@ class Localizer:
         gray = frame.image  # grey or BGR: the detector turns only the crops it searches grey
         size = self.marker_map.tag_size_m
         pan = float(pan_angle_at_capture_rad)
-        # a pan step this large moves the whole view past the crops (a board handover swings the pan at up to
-        # 6 rad/s, ~0.6 rad a frame): the tags are anywhere, so this frame is searched whole
-        jumped = self._last_pan is not None and abs(wrap_angle(pan - self._last_pan)) > MAX_ROI_PAN_STEP_RAD
-        self._last_pan = pan
         if self.roi_tracking:
-            # every tag seen last frame, and every mapped tag the last pose puts in view, each in its crop:
-            # the pose is solved from all of them, so all must be found, not just the one the pan follows
-            expected = self.estimator.expected_corners_px(slack_px=EXPECTED_SLACK_PX)
+            # every tag seen last frame, and every mapped tag the pose carried on to this frame puts in view, each
+            # in its crop: the pose is solved from all of them, not just the one the pan follows
+            expected = self.estimator.expected_corners_px(slack_px=EXPECTED_SLACK_PX, stamp_s=frame.stamp_s,
+                                                          pan_rad=pan)
             dets = self.detector.track_many(gray, self.intrinsics, size, focus_id=self.estimator.marker_id,
-                                            expected_corners_px=expected, full_frame=jumped)
+                                            expected_corners_px=expected)
         else:
             dets = self.detector.detect(gray, self.intrinsics, size, estimate_pose=False)
         self.last_detections = dets

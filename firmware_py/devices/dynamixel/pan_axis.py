@@ -1,8 +1,10 @@
 """AX-12A pan axis through dynamixel-sdk, Protocol 1.0.
 
-Every transaction is one instruction and (status return level 2) one status packet, so every write is
-acknowledged and the servo's error bits are checked on every call; the SDK's result codes and error byte
-become typed errors here and nowhere else.
+Every transaction is one instruction and (status return level 2) one status packet, so the servo's error
+bits are checked on every call; the SDK's result codes and error byte become typed errors here and nowhere
+else. One exception, for the loop's latency: the goal write (every tick) does not wait for its status
+packet, which is drained before the next transaction; the angle read that follows each tick carries the
+servo's error bits anyway.
 """
 from __future__ import annotations
 
@@ -32,6 +34,7 @@ from . import ax12a_table as ax
 from .calibration import PanCalibration
 
 T = ax.CONTROL_TABLE
+_STATUS_PACKET_BYTES = 6  # FF FF id length error checksum: the status packet of a write
 
 
 class WaitingPortHandler(dxl.PortHandler):
@@ -90,6 +93,7 @@ class Ax12aPanAxis(PanAxis):
         self._port: WaitingPortHandler | None = None
         self._packet = dxl.PacketHandler(1.0)
         self._lock = threading.Lock()  # one transaction at a time (telemetry may read from another thread)
+        self._status_unread = False  # a write's status packet is still on its way (see _drain_status)
 
     @property
     def name(self) -> str:
@@ -152,8 +156,9 @@ class Ax12aPanAxis(PanAxis):
                 raise LimitError(f"{self.name}: speed {speed_rad_s!r} rad/s must be > 0 (None = maximum)")
             # At least 1: a small speed must never round to 0, which would mean full speed.
             speed_units = min(max(1, round(speed_rad_s / ax.SPEED_RAD_S_PER_UNIT)), ax.SPEED_MAX_UNITS)
-        # Goal position (30) and moving speed (32) are adjacent: one 4-byte write.
-        self._write(T["goal_position"].address, _u16(goal_ticks) + _u16(speed_units))
+        # Goal position (30) and moving speed (32) are adjacent: one 4-byte write, sent without waiting for its
+        # status packet (a bus round trip less per tick, ~0.2–1 ms): see the module docstring
+        self._write(T["goal_position"].address, _u16(goal_ticks) + _u16(speed_units), wait_for_status=False)
 
     def torque(self, on: bool) -> None:
         self._write_field("torque_enable", 1 if on else 0)
@@ -193,9 +198,26 @@ class Ax12aPanAxis(PanAxis):
             raise ProtocolError(f"{self.name}: read at {address} returned {len(data)} B, expected {length}")
         return data
 
-    def _write(self, address: int, data: list[int]) -> None:
-        result, error = self._locked(self._packet.writeTxRx, self.servo_id, address, len(data), data)
-        self._check(result, error, f"write {len(data)} B at {address}")
+    def _write(self, address: int, data: list[int], wait_for_status: bool = True) -> None:
+        if wait_for_status:
+            result, error = self._locked(self._packet.writeTxRx, self.servo_id, address, len(data), data)
+            self._check(result, error, f"write {len(data)} B at {address}")
+            return
+        result = self._locked(self._packet.writeTxOnly, self.servo_id, address, len(data), data)
+        self._check(result, 0, f"write {len(data)} B at {address}")
+        self._status_unread = True
+
+    def _drain_status(self, port) -> None:
+        """Read away the status packet of a write that did not wait for it (6 bytes), so the next reply parsed
+        is the next transaction's: wait for it at most one reply timeout, then drop whatever came."""
+        self._status_unread = False
+        deadline = time.monotonic() + self.reply_timeout_s
+        while port.ser.in_waiting < _STATUS_PACKET_BYTES:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            select.select([port.ser.fileno()], [], [], remaining)
+        port.ser.reset_input_buffer()
 
     def _locked(self, fn, *args):
         port = self._port
@@ -203,6 +225,8 @@ class Ax12aPanAxis(PanAxis):
             raise DeviceNotOpen(f"{self.name}: not open")
         with self._lock:
             try:
+                if self._status_unread:
+                    self._drain_status(port)
                 return fn(port, *args)
             except PORT_ERRORS as exc:
                 port.is_using = False  # the SDK leaves its busy flag set when pyserial raises mid-packet

@@ -109,11 +109,16 @@ class MaestroJointBus(JointBus):
         return pulses
 
     def send_angles(self, angles_rad: np.ndarray) -> None:
+        self._write(self.targets_frame(angles_rad))
+
+    def targets_frame(self, angles_rad: np.ndarray) -> bytes:
+        """The one Set Multiple Targets command for these angles (before the CRC byte, if on); LimitError as
+        pulses_us."""
         pulses = self.pulses_us(angles_rad)
         targets_quarter_us = [0] * self.n_joints
         for cal, pulse_us in zip(self.calibrations, pulses):
             targets_quarter_us[cal.channel - self.first_channel] = round(float(pulse_us) * mp.QUARTER_US_PER_US)
-        self._write(mp.set_multiple_targets(self.first_channel, targets_quarter_us))
+        return mp.set_multiple_targets(self.first_channel, targets_quarter_us)
 
     def get_errors(self) -> int:
         return mp.decode_u16_reply(self._query(mp.get_errors(), mp.REPLY_BYTES[mp.GET_ERRORS]))
