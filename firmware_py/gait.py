@@ -38,16 +38,22 @@ class GaitParams:
         return 1.0 / self.frequency_hz
 
 
-def gait_angles(params: GaitParams, t_s: float, offset_rad: float, amplitude_scale: float = 1.0) -> np.ndarray:
+def gait_angles(params: GaitParams, t_s, offset_rad: float, amplitude_scale=1.0) -> np.ndarray:
     """Joint commands (rad, shape [n_joints]) at time t_s for gait offset φ_o.
 
     `amplitude_scale` in [0, 1] lets the daemon slow the gait (e.g. ageing localisation) without a second
-    formula; 0 gives the straight body plus offset.
+    formula; 0 gives the straight body plus offset. `t_s` (and `amplitude_scale`) may also be arrays of k
+    instants, giving shape [k, n_joints]: the training environment computes the five ticks of a policy step
+    in one call (per-call overhead was a tenth of its step time).
     """
     lim = params.offset_limit_rad
     offset = min(lim, max(-lim, float(offset_rad)))
-    phi = np.sin(params.phases_rad + params.omega_rad_s * t_s)
-    phi *= amplitude_scale * params.amplitude_rad
+    if np.ndim(t_s) == 0:
+        phi = np.sin(params.phases_rad + params.omega_rad_s * t_s)
+        phi *= amplitude_scale * params.amplitude_rad
+    else:
+        phi = np.sin(params.phases_rad + params.omega_rad_s * np.asarray(t_s, dtype=float)[:, None])
+        phi *= np.asarray(amplitude_scale, dtype=float).reshape(-1, 1) * params.amplitude_rad
     phi += offset
     jl = params.joint_limit_rad
     return np.minimum(np.maximum(phi, -jl, out=phi), jl, out=phi)  # ufuncs: np.clip costs 4× more here
@@ -72,7 +78,10 @@ def mean_link_yaw(head_yaw_rad: float, joint_angles_rad: np.ndarray) -> float:
     return float(np.mean(link_yaws(head_yaw_rad, joint_angles_rad)))
 
 
-def start_ramp(params: GaitParams, t_since_start_s: float) -> float:
+def start_ramp(params: GaitParams, t_since_start_s):
     """Amplitude scale 0→1 over one gait period after the gait starts, so no joint jumps from straight into
-    the wave. The daemon and the training environments both use it, so the policy sees the same start."""
-    return min(1.0, max(0.0, t_since_start_s / params.period_s))
+    the wave. The daemon and the training environments both use it, so the policy sees the same start.
+    An array of times gives an array of scales."""
+    if np.ndim(t_since_start_s) == 0:
+        return min(1.0, max(0.0, t_since_start_s / params.period_s))
+    return np.clip(np.asarray(t_since_start_s, dtype=float) / params.period_s, 0.0, 1.0)

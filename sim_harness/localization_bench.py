@@ -24,6 +24,7 @@ import numpy as np
 import pupil_apriltags
 
 from firmware_py.daemon.factory import build_localizer
+from firmware_py.localization.detector import free_detector
 from firmware_py.localization.geometry import wrap_angle
 
 
@@ -90,8 +91,16 @@ class _Frame:
 def replay(cfg, log: LocalizerCalls) -> dict:
     """Time ours and the full-frame baseline on every recorded frame and compare them (see the docstring)."""
     ours = build_localizer(cfg)
-    intr, size = ours.intrinsics, ours.marker_map.tag_size_m
     baseline = pupil_apriltags.Detector(families=ours.marker_map.tag_family)  # the defaults a user gets
+    try:
+        return _replay(ours, baseline, log)
+    finally:
+        ours.close()
+        free_detector(baseline)  # never leave a bare Detector to its own __del__ (it can segfault)
+
+
+def _replay(ours, baseline, log: LocalizerCalls) -> dict:
+    intr, size = ours.intrinsics, ours.marker_map.tag_size_m
     camera_params = (intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)  # AprilTag's pixel-centre convention
     t_ours, t_base, corner_diff, pose_dxy, pose_dyaw = [], [], [], [], []
     only_base = only_ours = both = full_scans = 0
@@ -127,7 +136,6 @@ def replay(cfg, log: LocalizerCalls) -> dict:
         if pose is not None and ref is not None:
             pose_dxy.append(math.hypot(pose.x_m - ref.x_m, pose.y_m - ref.y_m))
             pose_dyaw.append(abs(wrap_angle(pose.yaw_rad - ref.yaw_rad)))
-    ours.close()
     pct = lambda xs, q: float(np.percentile(xs, q)) if xs else math.nan
     return {
         "loc_frames": n,
@@ -139,7 +147,8 @@ def replay(cfg, log: LocalizerCalls) -> dict:
         "loc_tags_both": both, "loc_tags_only_full_frame": only_base, "loc_tags_only_ours": only_ours,
         "loc_corner_diff_p99_px": pct(corner_diff, 99), "loc_corner_diff_max_px": max(corner_diff, default=math.nan),
         "loc_pose_poses_compared": len(pose_dxy),
-        "loc_pose_dxy_max_m": max(pose_dxy, default=math.nan),
+        "loc_pose_dxy_p99_m": pct(pose_dxy, 99),
+        "loc_pose_dxy_max_m": max(pose_dxy, default=math.nan),  # a tag entering the view found a frame late
         "loc_pose_dyaw_max_rad": max(pose_dyaw, default=math.nan),
     }
 

@@ -39,10 +39,12 @@ class ControlOutput:
             raise ControllerFault(f"controller output is not finite: {values}")
         return self
 
-    def joint_command(self, gait: GaitParams, t_s: float, amplitude_scale: float = 1.0) -> np.ndarray:
-        """The joint angles to send at time t_s: the gait with this offset, or the held joint angles."""
+    def joint_command(self, gait: GaitParams, t_s, amplitude_scale=1.0) -> np.ndarray:
+        """The joint angles to send at time t_s: the gait with this offset, or the held joint angles. With an
+        array of k times (and scales), one row per instant."""
         if self.joint_angles_rad is not None:
-            return clip_joint_angles(gait, self.joint_angles_rad)
+            q = clip_joint_angles(gait, self.joint_angles_rad)
+            return q if np.ndim(t_s) == 0 else np.broadcast_to(q, (len(t_s), q.shape[0]))
         return gait_angles(gait, t_s, self.gait_offset_rad or 0.0, amplitude_scale)
 
 

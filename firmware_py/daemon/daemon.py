@@ -3,6 +3,7 @@ period) → gait angles for this instant → joint bus → telemetry. Nothing he
 from the injected clock, compute time from the injected perf counter (for the deadline statistics only)."""
 from __future__ import annotations
 
+import gc
 import math
 import time
 import zlib
@@ -132,6 +133,11 @@ class Daemon:
         status = self.dev.pan.read_status()
         self.log.info("self_check", pan_angle_rad=status.angle_rad, pan_voltage_v=status.voltage_v,
                       pan_temperature_c=status.temperature_c, joint_bus_errors=errors)
+        # Everything built so far lives for the whole run: move it out of the cyclic collector's reach. A full
+        # collection walks every tracked object — 19 ms here with the harness's 71k, 27 and 54 ms under load
+        # in a 10-minute soak (the only two deadline misses) — and 0.3 ms once they are frozen.
+        gc.collect()
+        gc.freeze()
         if self.notifier:
             self.notifier.ready()
             self.notifier.status(f"state={self.sm.state.value}")

@@ -167,6 +167,27 @@ def _merge_boxes(boxes: list[list], shape_hw: tuple[int, int]) -> list[list]:
     return out
 
 
+def free_detector(d) -> None:
+    """Free a pupil_apriltags.Detector safely; idempotent. Whoever creates a bare Detector must call this.
+
+    pupil-apriltags 1.0.4's own __del__ frees the tag families first and then the detector, whose
+    destructor still reads them (quick_decode_uninit): an intermittent segfault whenever a Detector is
+    collected, at the latest at interpreter exit (pupil-labs/apriltags#34, #46; fixed that way in the
+    dt-apriltags fork, duckietown/lib-dt-apriltags#26). Freeing detector-then-families here and clearing
+    the pointer leaves its __del__ nothing to do.
+    """
+    if d is None or getattr(d, "tag_detector_ptr", None) is None:
+        return
+    d.libc.apriltag_detector_destroy.restype = None
+    d.libc.apriltag_detector_destroy(d.tag_detector_ptr)
+    d.tag_detector_ptr = None
+    for name, fam in d.tag_families.items():
+        destroy = getattr(d.libc, f"{name}_destroy")
+        destroy.restype = None
+        destroy(fam)
+    d.tag_families = {}
+
+
 class TagDetector:
     """Detects tags of one family; `track` is the loop's entry point (ROI first, full frame on a miss)."""
 
@@ -334,25 +355,8 @@ class TagDetector:
         self._last = {}
 
     def close(self) -> None:
-        """Free the C detector in the right order; idempotent, and run by __del__.
-
-        pupil-apriltags 1.0.4's own __del__ frees the tag families first and then the detector, whose
-        destructor still reads them (quick_decode_uninit): an intermittent segfault whenever a Detector is
-        collected, at the latest at interpreter exit (pupil-labs/apriltags#34, #46; fixed that way in the
-        dt-apriltags fork, duckietown/lib-dt-apriltags#26). Freeing detector-then-families here and clearing
-        the pointer leaves its __del__ nothing to do.
-        """
-        d = getattr(self, "_detector", None)
-        if d is None or getattr(d, "tag_detector_ptr", None) is None:
-            return
-        d.libc.apriltag_detector_destroy.restype = None
-        d.libc.apriltag_detector_destroy(d.tag_detector_ptr)
-        d.tag_detector_ptr = None
-        for name, fam in d.tag_families.items():
-            destroy = getattr(d.libc, f"{name}_destroy")
-            destroy.restype = None
-            destroy(fam)
-        d.tag_families = {}
+        """Free the C detector in the right order; idempotent, and run by __del__ (see free_detector)."""
+        free_detector(getattr(self, "_detector", None))
 
     def __del__(self):
         self.close()

@@ -83,11 +83,15 @@ class SnakeEnv(gym.Env):
         else:
             out = ControlOutput(joint_angles_rad=action)
         head_cmd_before, d_e_before = self.joint_cmd[0], self.state.d_e_m
-        for _ in range(self.ticks_per_step):
-            self.joint_cmd = out.joint_command(self.gait, self.t_s, start_ramp(self.gait, self.t_s))
-            self.data.ctrl[self.idx.joint_act] = self.joint_cmd
+        # the step's ticks in one gait call (one row per tick), then physics tick by tick
+        ticks_t = self.t_s + self.tick_s * np.arange(self.ticks_per_step)
+        commands = out.joint_command(self.gait, ticks_t, start_ramp(self.gait, ticks_t))
+        ctrl, act = self.data.ctrl, self.idx.joint_act
+        for q in commands:
+            ctrl[act] = q
             mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-            self.t_s += self.tick_s
+        self.joint_cmd = commands[-1].copy()
+        self.t_s = float(ticks_t[-1] + self.tick_s)
         self.steps += 1
         self.state = self.tracker.update(self._head_xy())
         terms = reward_terms(self.reward_params, self.state.d_p_m, d_e_before, self.state.d_e_m,
