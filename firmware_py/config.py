@@ -54,6 +54,12 @@ class RatesCfg:
     policy_period_s: float = _f(0.005, 5.0)  # a whole number of ticks
     camera_fps: float = _f(1.0, 120.0)
     physics_step_s: float = _f(1e-4, 0.05)  # harness and training only
+    # the last stretch before each tick is waited out polling the clock (TickPacer): a sleeping thread wakes
+    # late now and then — on this VM under load p99 1.8 ms for a process doing nothing else
+    tick_spin_ms: float = _f(0.0, 10.0, default=0.0)
+    # mlockall at start-up: no page of the loop's process is paged out and faulted back in mid-tick (this VM's
+    # proactive reclaim stalled the loop ~100 ms every 2 minutes); needs LimitMEMLOCK=infinity or root
+    lock_memory: bool = _f(default=False)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -200,7 +200,8 @@ class Harness:
         duration = self.cfg.harness.duration_s
         # real time: the same pacer as the daemon's own loop, on the host's monotonic clock
         host = MonotonicClock()
-        self.pacer = TickPacer(self.tick_s, host.now, host.sleep_until) if self.realtime else None
+        self.pacer = (TickPacer(self.tick_s, host.now, host.sleep_until, spin_s=self.cfg.rates.tick_spin_ms * 1e-3)
+                      if self.realtime else None)
         try:
             if self.pacer is not None:
                 self.pacer.start()

@@ -9,6 +9,7 @@ circle lap after lap (LOS unless a policy is given). The harness's own ground-tr
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -29,6 +30,7 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
          warmup_s: float = 60.0) -> dict:
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, policy=policy, path="circle:r=2",
                          start=[-0.25, 2.0, 3.1416], duration=duration_s, target_distance=1e5)
+    cfg = cfg.replace(rates=dataclasses.replace(cfg.rates, lock_memory=True))  # as on the robot
     out_dir = out_dir or tempfile.mkdtemp(prefix="soak-")
     h = Harness(cfg, DEFAULT_CONFIG, out_dir, True, sys.stderr, realtime=True)
     every = int(round(10.0 / h.tick_s))

@@ -19,6 +19,8 @@ rates:
   policy_period_s: 0.1           # 5 ticks
   camera_fps: 30
   physics_step_s: 0.01           # harness and training only (2 steps per tick; docs/sim_model.md)
+  tick_spin_ms: 0                # 0: sleep to the deadline; with the real-time drop-in (SCHED_FIFO) the wake-up is prompt
+  lock_memory: true                 # mlockall at start-up (the unit sets LimitMEMLOCK=infinity)
 
 localization:
   intrinsics_file: intrinsics_d435i_640x480.yaml

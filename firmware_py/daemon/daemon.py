@@ -15,6 +15,7 @@ from firmware_py.config import Config
 from firmware_py.controllers.base import ControlInput, Controller, ControllerFault, ControlOutput
 from firmware_py.daemon.recovery import DeviceHealth, FaultLog
 from firmware_py.daemon.head_track import HeadTrack, PanHistory
+from firmware_py.daemon.memory import lock_memory
 from firmware_py.daemon.timing import TickPacer, TickTimes
 from firmware_py.daemon.states import TERMINAL, State, StateMachine
 from firmware_py.devices.base import (
@@ -138,6 +139,12 @@ class Daemon:
         # in a 10-minute soak (the only two deadline misses) — and 0.3 ms once they are frozen.
         gc.collect()
         gc.freeze()
+        if self.cfg.rates.lock_memory:
+            why_not = lock_memory()
+            if why_not:
+                self.log.warning("memory_not_locked", reason=why_not)
+            else:
+                self.log.info("memory_locked")
         if self.notifier:
             self.notifier.ready()
             self.notifier.status(f"state={self.sm.state.value}")
@@ -153,7 +160,8 @@ class Daemon:
     def run(self, max_duration_s: float | None = None) -> int:
         """Real-time mode: tick at the configured rate until a terminal state, a stop request or the limit."""
         t_start = self.clock.now()
-        self.pacer = TickPacer(self.tick_period_s, self.clock.now, self.clock.sleep_until)
+        self.pacer = TickPacer(self.tick_period_s, self.clock.now, self.clock.sleep_until,
+                               spin_s=self.cfg.rates.tick_spin_ms * 1e-3)
         self.pacer.start()
         while not self.finished:
             if max_duration_s is not None and self.clock.now() - t_start >= max_duration_s:

@@ -20,6 +20,8 @@ rates:
   policy_period_s: 0.1           # 5 ticks
   camera_fps: 10                 # the harness renders only the frames the loop uses (docs/harness.md)
   physics_step_s: 0.01           # harness and training only (2 steps per tick; docs/sim_model.md)
+  tick_spin_ms: 2                # real-time runs (make soak): 2 ms of polling per tick, ~10 % of a core
+  lock_memory: false                # make soak turns it on (tests run many daemons in one process)
 
 localization:
   intrinsics_file: intrinsics_sim_640x480.yaml   # the simulated camera's own calibration

@@ -1,0 +1,43 @@
+"""`make bench` stays runnable: a --quick run writes every figure the issue asks for, each finite, and judges
+the targets. (The figures themselves are measured by `make bench` on an idle machine, not asserted here.)"""
+import json
+import math
+
+import pytest
+
+from sim_harness import bench
+
+pytestmark = pytest.mark.render
+
+FIGURES = [
+    # localisation: ours against pupil-apriltags on the full frame, with the agreement
+    "loc_ours_p50_ms", "loc_full_frame_p50_ms", "loc_speedup_p50", "loc_corner_diff_max_px", "loc_pose_dxy_max_m",
+    # policy inference and the rest of the tick
+    "policy_infer_p50_ms", "policy_infer_default_session_p50_ms", "gait_p50_ms", "servo_frame_encode_p50_ms",
+    "joint_send_p50_ms",
+    # a whole tick's compute over a harness run
+    "tick_p50_ms", "tick_p99_ms", "tick_max_ms", "tick_count",
+    # simulator and training
+    "sim_env_steps_per_s", "sim_env_vs_raw_ratio", "train_steps_per_s", "train_vs_two_cores_of_env_steps",
+]
+
+
+def test_quick_bench_writes_every_figure(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert bench.main(["--quick", "--out", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    for key in FIGURES:
+        assert key in figures and math.isfinite(figures[key]), key
+    assert isinstance(figures["targets_met"], bool)
+    printed = capsys.readouterr().out
+    assert "targets:" in printed and "loc_ours_p50_ms" in printed
+
+
+def test_targets_are_judged_against_their_bounds():
+    ok = {"loc_ours_p50_ms": 1.0, "loc_corner_diff_max_px": 0.1, "tick_p99_ms": 3.0, "tick_count": 3000,
+          "sim_env_vs_raw_ratio": 0.9}
+    assert all(row[4] for row in bench.check_targets(ok))
+    verdicts = {row[0]: row[4] for row in bench.check_targets({**ok, "tick_p99_ms": 5.5, "tick_count": 100})}
+    assert verdicts["tick_p99_ms"] is False and verdicts["tick_count"] is False
+    assert verdicts["loc_ours_p50_ms"] is True
+    assert not any(row[4] for row in bench.check_targets({}))  # a missing figure is never a met target
