@@ -57,8 +57,8 @@ class RatesCfg:
     # the last stretch before each tick is waited out polling the clock (TickPacer): a sleeping thread wakes
     # late now and then — on this VM under load p99 1.8 ms for a process doing nothing else
     tick_spin_ms: float = _f(0.0, 10.0, default=0.0)
-    # mlockall at start-up: no page of the loop's process is paged out and faulted back in mid-tick (this VM's
-    # proactive reclaim stalled the loop ~100 ms every 2 minutes); needs LimitMEMLOCK=infinity or root
+    # mlockall at start-up: no page of the loop's process is paged out and faulted back in mid-tick (a soak
+    # here stalled ~100 ms every 120 s, the period of this VM's proactive reclaim); needs LimitMEMLOCK or root
     lock_memory: bool = _f(default=False)
 
 

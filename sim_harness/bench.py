@@ -9,7 +9,7 @@ verdicts (exit 1 if one is missed). Sections:
   corner and pose agreement;
 - localisation on noisy synthetic frames (σ = 2 grey levels, where a full-frame threshold is slow);
 - policy inference (onnxruntime, our session against a default one) and the rest of the tick: the gait,
-  the servo frame's encoding, its write into the Maestro twin;
+  the servo frame's encoding, and send_angles (encoding + write into the Maestro twin);
 - simulator: environment steps/s against raw mj_step of the same motion, interleaved repeats;
 - training: PPO steps/s of a short real training run, against the two cores' worth of environment steps.
 """
@@ -87,8 +87,9 @@ def bench_policy(n: int = 3000) -> dict:
 
 
 def bench_tick_rest(n: int = 3000) -> dict:
-    """The rest of a tick: the gait for this instant, the Set Multiple Targets frame (pulses, encoding), and
-    the real Maestro driver's write of it into the wire-level twin."""
+    """The rest of a tick: the gait for this instant, the Set Multiple Targets frame alone (pulses, encoding),
+    and the real Maestro driver's send_angles as the loop calls it (the same encoding, then the write into
+    the wire-level twin): joint_send includes servo_frame_encode."""
     from firmware_py.config import load_config
     from firmware_py.controllers.base import ControlOutput
     from firmware_py.daemon.factory import build_joints
@@ -106,7 +107,7 @@ def bench_tick_rest(n: int = 3000) -> dict:
             t1 = time.perf_counter()
             bus.targets_frame(q)
             t2 = time.perf_counter()
-            bus.send_angles(q)  # encodes again and writes: the write's share is the difference
+            bus.send_angles(q)  # what the loop calls: encodes again and writes
             t3 = time.perf_counter()
             gait.append((t1 - t0) * 1e3)
             encode.append((t2 - t1) * 1e3)

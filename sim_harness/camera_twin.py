@@ -103,25 +103,42 @@ class RenderedCamera(Camera):
         self._next_s = self.clock()
 
     def capture(self) -> None:
-        """Render a frame if one is due (called by the harness, outside the daemon's tick)."""
+        """Expose a frame if one is due (called by the harness, outside the daemon's tick)."""
+        if not self._running():
+            return
+        self._collect()
         now = self.clock()
-        if self._renderer is None or now + 1e-9 < self._next_s:
+        if now + 1e-9 < self._next_s:
             return
         self._next_s += self.period_s
         if self._next_s <= now:  # fell behind: keep the rate, never burst
             self._next_s = now + self.period_s
         if self.drop_frames or (self.drop_rate > 0.0 and self.rng.random() < self.drop_rate):
             self.frames_dropped += 1
-            return
-        if self.frozen and self._last_image is not None:
-            image = self._last_image
+        elif self.frozen and self._last_image is not None:
             self.frames_frozen += 1
+            self._deliver(self._last_image, now)
         else:
-            image = render_bgr(self._renderer, self.data, self.camera_id, self._noise, self.frames_rendered)
-            self.frames_rendered += 1
-            self._last_image = image
+            self._expose(now)
+
+    # how a frame is made: here rendered at once; AsyncRenderedCamera overrides these three
+    def _running(self) -> bool:
+        return self._renderer is not None
+
+    def _collect(self) -> None:
+        """Deliver a frame whose rendering has finished (nothing to do when rendering is immediate)."""
+
+    def _expose(self, now: float) -> None:
+        self._rendered(render_bgr(self._renderer, self.data, self.camera_id, self._noise, self.frames_rendered), now)
+
+    def _rendered(self, image: np.ndarray, exposed_s: float) -> None:
+        self.frames_rendered += 1
+        self._last_image = image
+        self._deliver(image, exposed_s)
+
+    def _deliver(self, image: np.ndarray, stamp_s: float) -> None:
         self.frame_id += 1
-        self._pending = Frame(image=image, stamp_s=now, frame_id=self.frame_id)
+        self._pending = Frame(image=image, stamp_s=stamp_s, frame_id=self.frame_id)
 
     def read_latest(self, timeout_s: float) -> Frame | None:
         if self.read_delay_s > 0.0:
@@ -171,37 +188,24 @@ class AsyncRenderedCamera(RenderedCamera):
             raise RuntimeError("camera twin render worker failed to start")
         self._next_s = self.clock()
 
-    def capture(self) -> None:
-        if self._proc is None:
-            return
+    def _running(self) -> bool:
+        return self._proc is not None
+
+    def _collect(self) -> None:
         if self._in_flight is not None and self._conn.poll():
             self._conn.recv()
             _, exposed_s = self._in_flight
             self._in_flight = None
-            image = self._buffer.copy()
-            self.frames_rendered += 1
-            self._last_image = image
-            self.frame_id += 1
-            self._pending = Frame(image=image, stamp_s=exposed_s, frame_id=self.frame_id)
-        now = self.clock()
-        if now + 1e-9 < self._next_s:
-            return
-        self._next_s += self.period_s
-        if self._next_s <= now:
-            self._next_s = now + self.period_s
-        if self.drop_frames or (self.drop_rate > 0.0 and self.rng.random() < self.drop_rate):
-            self.frames_dropped += 1
-        elif self.frozen and self._last_image is not None:
-            self.frames_frozen += 1
-            self.frame_id += 1
-            self._pending = Frame(image=self._last_image, stamp_s=now, frame_id=self.frame_id)
-        elif self._in_flight is not None:
+            self._rendered(self._buffer.copy(), exposed_s)
+
+    def _expose(self, now: float) -> None:
+        if self._in_flight is not None:
             self.frames_dropped_busy += 1
-        else:
-            groups = np.array([self.model.geom_group[g] for g in self._groups], dtype=np.int32)
-            self._conn.send((self._requests, self.data.qpos.copy(), self._groups, groups))
-            self._in_flight = (self._requests, now)
-            self._requests += 1
+            return
+        groups = np.array([self.model.geom_group[g] for g in self._groups], dtype=np.int32)
+        self._conn.send((self._requests, self.data.qpos.copy(), self._groups, groups))
+        self._in_flight = (self._requests, now)
+        self._requests += 1
 
     def close(self) -> None:
         if self._proc is not None:

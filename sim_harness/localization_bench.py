@@ -24,6 +24,7 @@ import numpy as np
 import pupil_apriltags
 
 from firmware_py.daemon.factory import build_localizer
+from firmware_py.devices.base import Frame
 from firmware_py.localization.detector import free_detector
 from firmware_py.localization.geometry import wrap_angle
 
@@ -81,13 +82,6 @@ def record_run(duration_s: float = 60.0, controller: str = "los", path: str = "c
     return run, log
 
 
-class _Frame:
-    __slots__ = ("image", "stamp_s", "frame_id")
-
-    def __init__(self, image, stamp_s, frame_id):
-        self.image, self.stamp_s, self.frame_id = image, stamp_s, frame_id
-
-
 def replay(cfg, log: LocalizerCalls) -> dict:
     """Time ours and the full-frame baseline on every recorded frame and compare them (see the docstring)."""
     ours = build_localizer(cfg)
@@ -110,7 +104,7 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
             ours.pan_command(call[1], call[2], call[3])
             continue
         _, image, pan, stamp, prior = call
-        frame = _Frame(image, stamp, n)
+        frame = Frame(image=image, stamp_s=stamp, frame_id=n)
         shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
         if n % 2 == 0:
             base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,

@@ -135,8 +135,8 @@ class Daemon:
         self.log.info("self_check", pan_angle_rad=status.angle_rad, pan_voltage_v=status.voltage_v,
                       pan_temperature_c=status.temperature_c, joint_bus_errors=errors)
         # Everything built so far lives for the whole run: move it out of the cyclic collector's reach. A full
-        # collection walks every tracked object — 19 ms here with the harness's 71k, 27 and 54 ms under load
-        # in a 10-minute soak (the only two deadline misses) — and 0.3 ms once they are frozen.
+        # collection walks every tracked object — measured 19 ms in the harness's process (71k objects),
+        # 0.3 ms once they are frozen — and would land inside a tick whenever Python decides to run one.
         gc.collect()
         gc.freeze()
         if self.cfg.rates.lock_memory:

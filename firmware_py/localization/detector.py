@@ -110,18 +110,24 @@ class Detection:
 
 _NEXT = np.array([1, 2, 3, 0])  # each corner's successor around the quad
 _CROP_EDGE_PX = 3.0  # a corner this near a crop edge inside the frame marks a tag cut by the crop
+BITS_ACROSS = 8.0  # tag36h11's black square is 8 bits across
 
 
-def edge_clearance_px(corners_px: np.ndarray, min_px: float = _CROP_EDGE_PX) -> float:
+def clearance_for_side_px(side_px: float, min_px: float = _CROP_EDGE_PX) -> float:
     """How far a tag's corners must stay from an image or crop edge for the tag to be surely whole.
 
     A tag cut by an edge can still decode, with its cut side found on an inner bit edge instead (seen on
-    rendered frames: 11 px off with the true corner 1 px outside the frame). One bit of the code (side / 8
-    for tag36h11's 8-bit black square) is the widest such mistake, and a whole tag's white quiet zone is at
-    least that wide anyway.
+    rendered frames: 11 px off with the true corner 1 px outside the frame). One bit of the code (side / 8)
+    is the widest such mistake, and a whole tag's white quiet zone is at least that wide anyway.
+    `side_px`: the larger side of the tag's bounding box.
     """
+    return max(min_px, side_px / BITS_ACROSS)
+
+
+def edge_clearance_px(corners_px: np.ndarray, min_px: float = _CROP_EDGE_PX) -> float:
+    """clearance_for_side_px for a tag with these corners."""
     lo, hi = corner_bounds(corners_px)
-    return max(min_px, max(hi[0] - lo[0], hi[1] - lo[1]) / 8.0)
+    return clearance_for_side_px(max(hi[0] - lo[0], hi[1] - lo[1]), min_px)
 
 
 def corner_bounds(corners_px: np.ndarray) -> tuple[list[float], list[float]]:
@@ -131,10 +137,10 @@ def corner_bounds(corners_px: np.ndarray) -> tuple[list[float], list[float]]:
     return c.min(axis=0).tolist(), c.max(axis=0).tolist()
 
 
-def _inside(corners_px: np.ndarray, width: int, height: int) -> bool:
-    """Wholly in a width × height image, clear of its edges by edge_clearance_px."""
+def wholly_inside(corners_px: np.ndarray, width: int, height: int, min_px: float = _CROP_EDGE_PX) -> bool:
+    """Wholly in a width × height image, clear of its edges by edge_clearance_px(corners, min_px)."""
     (x0, y0), (x1, y1) = corner_bounds(corners_px)
-    e = max(_CROP_EDGE_PX, max(x1 - x0, y1 - y0) / 8.0)
+    e = clearance_for_side_px(max(x1 - x0, y1 - y0), min_px)
     return min(x0, y0) >= e and x1 <= width - 1 - e and y1 <= height - 1 - e
 
 
@@ -295,7 +301,7 @@ class TagDetector:
 
     def track_many(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float,
                    focus_id: int | None = None, expected_corners_px: dict[int, np.ndarray] | None = None,
-                   expected_margin_px: float = 32.0, full_frame: bool = False) -> list[Detection]:
+                   expected_margin_px: float = 32.0) -> list[Detection]:
         """Detect every tag seen last time, each in its own crop (overlapping crops merged), then the tags
         `expected_corners_px` predicts but that were not found (id → corners where the caller's pose
         prediction puts them in this frame, e.g. the mapped tags in view).
@@ -306,12 +312,12 @@ class TagDetector:
         about the same pixels), and searched with at least `expected_margin_px`. Falls back to the full
         frame when nothing was found, when the focus marker was not found although it was searched for or
         predicted in view (a focus marker predicted out of view — the pan still turning to it — is not
-        scanned for), every `full_frame_every` calls, or when `full_frame`.
+        scanned for), or every `full_frame_every` calls.
         """
         gray = self._check(gray, intrinsics)
         self._calls += 1
         h, w = gray.shape[:2]
-        periodic = full_frame or (self.full_frame_every > 0 and self._calls % self.full_frame_every == 0)
+        periodic = self.full_frame_every > 0 and self._calls % self.full_frame_every == 0
         expected = expected_corners_px or {}
         dets: dict[int, Detection] = {}
         anchors = {i: expected.get(i, c) for i, c in self._last.items()}
@@ -322,7 +328,7 @@ class TagDetector:
         if dets and todo and not periodic:
             moved = np.array([(dets[i].corners_px - c).mean(axis=0) for i, c in anchors.items() if i in dets])
             shift = np.sort(moved, axis=0)[len(moved) // 2] if len(moved) else np.zeros(2)  # (upper) median
-            todo = {i: c + shift for i, c in todo.items() if _inside(c + shift, w, h)}
+            todo = {i: c + shift for i, c in todo.items() if wholly_inside(c + shift, w, h)}
             self._search(gray, intrinsics, tag_size_m, todo, expected_margin_px, dets)
         if focus_id is None or focus_id in dets:
             ok = bool(dets)
@@ -419,7 +425,7 @@ class TagDetector:
                 continue
             c = r.corners + off
             (cx0, cy0), (cx1, cy1) = corner_bounds(c)
-            clear = max(_CROP_EDGE_PX, max(cx1 - cx0, cy1 - cy0) / 8.0)  # edge_clearance_px
+            clear = clearance_for_side_px(max(cx1 - cx0, cy1 - cy0))
             if cx0 < x_lo + clear or cy0 < y_lo + clear or cx1 > x_hi - clear or cy1 > y_hi - clear:
                 continue
             fam = r.tag_family.decode() if isinstance(r.tag_family, bytes) else str(r.tag_family)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .detector import Detection, corner_bounds
+from .detector import BITS_ACROSS, Detection, wholly_inside
 from .geometry import (
     PAN_LIMIT_RAD,
     camera_in_tag_m,
@@ -150,11 +150,9 @@ class LocalizationEstimator:
             marker = self.marker_map.get(d.id)
             if marker is None or d.decision_margin < self.min_decision_margin:
                 continue
-            if k.width is not None:  # a tag cut by the frame edge decodes, misplaced (edge_clearance_px)
-                (x0, y0), (x1, y1) = corner_bounds(d.corners_px)
-                e = max(self.edge_margin_px, max(x1 - x0, y1 - y0) / 8.0)
-                if min(x0, y0) < e or x1 > k.width - 1 - e or y1 > k.height - 1 - e:
-                    continue
+            # a tag cut by the frame edge decodes, misplaced
+            if k.width is not None and not wholly_inside(d.corners_px, k.width, k.height, self.edge_margin_px):
+                continue
             out.append((upright(d), marker))
         return out
 
@@ -305,11 +303,10 @@ class LocalizationEstimator:
         px, depth = project_level(corners[ok].reshape(-1, 3), cam_xyz, cam_yaw,
                                   (k.fx, k.fy, k.cx, k.cy))
         px, depth = px.reshape(-1, 4, 2), depth.reshape(-1, 4)
-        # all tags at once (a per-tag loop of small numpy calls cost 0.3 ms a frame): wholly in view with
-        # edge_clearance_px's margin, in front of the camera, tall enough
+        # all tags at once (a per-tag loop of small numpy calls cost 0.3 ms a frame): wholly_inside (its
+        # clearance in array form) less the slack, in front of the camera, tall enough
         lo, hi = px.min(axis=1), px.max(axis=1)  # (n, 2)
-        clear = np.maximum(self.edge_margin_px, (hi - lo).max(axis=1) / 8.0)
-        clear = clear - slack_px
+        clear = np.maximum(self.edge_margin_px, (hi - lo).max(axis=1) / BITS_ACROSS) - slack_px
         keep = ((depth > 0.1).all(axis=1) & (lo.min(axis=1) >= clear) & (hi[:, 0] <= k.width - 1 - clear)
                 & (hi[:, 1] <= k.height - 1 - clear) & (hi[:, 1] - lo[:, 1] >= min_side_px))
         return {int(i): c for i, c in zip(ids[ok][keep], px[keep])}
