@@ -46,7 +46,7 @@ import cv2
 import numpy as np
 
 from firmware_py.devices.dynamixel.ax12a_table import POSITION_MAX_TICKS, TICKS_PER_RAD
-from firmware_py.devices.dynamixel.calibration import PanCalibration
+from firmware_py.devices.dynamixel.pan_mount import PanCalibration
 
 DEFAULT_POSITIONS_DEG = (-15.0, -10.0, -5.0, 0.0, 5.0, 10.0, 15.0)
 METHODS = ("theta", "bearing")

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_py.devices.maestro.calibration import JointCalibration
+from firmware_py.devices.maestro.channels import JointCalibration
 
 NOMINAL_US = 1500.0
 STEP_US = 5.0

@@ -1,5 +1,11 @@
 """One YAML schema for the robot and the harness, loaded into typed objects and validated at start-up.
 
+A section that a domain module consumes *is* that module's dataclass (gait: firmware_py.gait.GaitParams,
+reward: RewardParams, controller.los: LosParams, localization.estimator: EstimatorTuning,
+devices.joints.channels: JointCalibration, devices.pan: a PanCalibration with the link settings); the
+sections only the daemon and the harness read are declared here. Every field's range and choices are its
+`firmware_py.schema.spec` metadata, which the loader below checks.
+
 Every error is one line naming the file, the key and what was expected (ConfigError); the CLI prints it and
 exits with code 2. Relative file paths in the config are relative to the config file's folder.
 """
@@ -12,9 +18,15 @@ import types
 import typing
 from dataclasses import dataclass, field, fields
 
+from firmware_py.controllers.los import LosParams
+from firmware_py.devices.dynamixel.pan_mount import PanCalibration
+from firmware_py.devices.maestro.channels import JointCalibration
 from firmware_py.gait import GaitParams
+from firmware_py.localization.estimator import EstimatorTuning
 from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.reward import RewardParams
+from firmware_py.schema import FieldError, describe, out_of_spec
+from firmware_py.schema import spec as _f
 from firmware_py.yaml_file import read_yaml_file
 
 
@@ -22,18 +34,12 @@ class ConfigError(ValueError):
     """A bad config: the message is the one line the user sees."""
 
 
-def _f(lo=None, hi=None, choices=None, file=False, relpath=False, default=dataclasses.MISSING, doc=""):
-    """A field with a range, a set of choices, 'is a file that must exist' or 'a path relative to the file'."""
-    meta = {"lo": lo, "hi": hi, "choices": choices, "file": file, "relpath": relpath or file, "doc": doc}
-    if isinstance(default, (list, dict)):
-        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
-    return field(default=default, metadata=meta)
-
-
 @dataclass(frozen=True, kw_only=True)
 class RobotCfg:
     n_joints: int = _f(8, 8)
-    module_length_m: float = _f(0.03, 0.5)  # joint to joint
+    # the MuJoCo model is built with these (sim_harness.model.build_model): joint to joint, and each
+    # module's whole mass (head: body, pan servo and camera; the others: body and wheels)
+    module_length_m: float = _f(0.03, 0.5)
     module_mass_kg: float = _f(0.01, 5.0)
     joint_limit_rad: float = _f(0.1, 1.6)  # commands are clipped to ±this
     camera_ahead_of_pan_axis_m: float = _f(-0.2, 0.2)  # optical centre ahead of the pan axis
@@ -41,18 +47,9 @@ class RobotCfg:
 
 
 @dataclass(frozen=True, kw_only=True)
-class GaitCfg:
-    amplitude_rad: float = _f(0.0, 1.5)
-    frequency_hz: float = _f(0.05, 5.0)
-    phase_lag_rad: float = _f(-3.15, 3.15)
-    offset_limit_rad: float = _f(0.0, 1.0)
-
-
-@dataclass(frozen=True, kw_only=True)
 class RatesCfg:
     tick_hz: float = _f(1.0, 1000.0)  # control loop and servo stream rate
     policy_period_s: float = _f(0.005, 5.0)  # a whole number of ticks
-    camera_fps: float = _f(1.0, 120.0)
     physics_step_s: float = _f(1e-4, 0.05)  # harness and training only
     # the last stretch before each tick is waited out polling the clock (TickPacer): a sleeping thread wakes
     # late now and then — on this VM under load p99 1.8 ms for a process doing nothing else
@@ -71,6 +68,7 @@ class LocalizationCfg:
     fix_slow_after_s: float = _f(0.0, 60.0)  # no fix for this long: slow the gait
     fix_stop_after_s: float = _f(0.0, 120.0)  # no fix for this long: stop safely
     slow_amplitude_scale: float = _f(0.0, 1.0)
+    estimator: EstimatorTuning = field(default_factory=EstimatorTuning)  # the pose solver's and pan aim's tuning
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,17 +80,10 @@ class PanCfg:
 
 
 @dataclass(frozen=True, kw_only=True)
-class LosCfg:
-    lookahead_m: float = _f(0.05, 10.0)
-    kp: float = _f(0.0, 20.0)
-    kd_s: float = _f(0.0, 20.0)
-
-
-@dataclass(frozen=True, kw_only=True)
 class ControllerCfg:
     kind: str = _f(choices=("policy", "los", "gait"))
     policy_file: str = _f(relpath=True, default="")  # must exist when kind is policy
-    los: LosCfg = None  # type: ignore[assignment]
+    los: LosParams = None  # type: ignore[assignment]
     gait_offset_rad: float = _f(-1.0, 1.0, default=0.0)  # the plain gait's constant offset
 
 
@@ -107,21 +98,6 @@ class TaskCfg:
 class ObservationCfg:
     d_e_clip_m: float = _f(0.1, 100.0)
     layout: str = _f(choices=("paper", "heading_preview"), default="paper")  # what the envs train with
-
-
-@dataclass(frozen=True, kw_only=True)
-class RewardCfg:
-    c_p: float = _f(0.0, 100.0)
-    d1_m: float = _f(0.0, 10.0)
-    d2_m: float = _f(0.0, 10.0)
-    decay_m: float = _f(1e-3, 10.0)
-    c_e: float = _f(0.0, 1000.0)
-    c_h: float = _f(0.0, 100.0)
-    phi_star_rad: float = _f(0.0, 3.0)
-    r_p_full_speed_m_s: float = _f(0.0, 10.0, default=0.0)  # 0: the paper's r_p (paid standing still too)
-    c_target: float = _f(0.0, 10000.0, default=0.0)  # bonus on reaching the target point
-    c_p_fine: float = _f(0.0, 100.0, default=0.0)  # a second, narrow r_p kernel for precision (0: none)
-    decay_fine_m: float = _f(1e-3, 10.0, default=0.05)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,24 +118,15 @@ class CameraDevCfg:
 
 
 @dataclass(frozen=True, kw_only=True)
-class PanDevCfg:
+class PanDevCfg(PanCalibration):
+    """The pan servo's link, plus its mounting (zero_ticks, direction: PanCalibration's fields), so the
+    section is the calibration the driver and the twin take."""
+
     kind: str = _f(choices=("ax12",))
     port: str = _f()  # serial device; "twin" in a harness config (the harness puts its pty here)
     baud: int = _f(9600, 3_000_000)
     id: int = _f(0, 253)
-    zero_ticks: int = _f(0, 1023)  # position at which the camera looks straight along the head
-    direction: int = _f(choices=(-1, 1))
     timeout_s: float = _f(0.001, 5.0)
-
-
-@dataclass(frozen=True, kw_only=True)
-class JointChannelCfg:
-    channel: int = _f(0, 23)
-    neutral_us: float = _f(500.0, 2500.0)
-    us_per_rad: float = _f(100.0, 2000.0)
-    direction: int = _f(choices=(-1, 1))
-    min_us: float = _f(500.0, 2500.0)
-    max_us: float = _f(500.0, 2500.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -169,7 +136,7 @@ class JointBusDevCfg:
     baud: int = _f(1200, 3_000_000)
     timeout_s: float = _f(0.001, 5.0)
     crc: bool = _f(default=False)  # CRC-7 byte on every command; must match the board's "Enable CRC"
-    channels: list[JointChannelCfg] = _f()
+    channels: list[JointCalibration] = _f()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -256,7 +223,6 @@ class HarnessCfg:
     duration_s: float = _f(0.1, 36000.0)
     render_width: int = _f(16, 4096)
     render_height: int = _f(16, 4096)
-    render_fps: float = _f(0.5, 120.0)
     seed: int = _f(0, 2**31 - 1)
     faults: str = _f(default="")
     perturb: str = _f(default="")  # perturbation knobs KEY=VALUE,... (sim_harness/perturb.py); "" = nominal
@@ -266,14 +232,14 @@ class HarnessCfg:
 @dataclass(frozen=True, kw_only=True)
 class Config:
     robot: RobotCfg
-    gait: GaitCfg
+    gait: GaitParams
     rates: RatesCfg
     localization: LocalizationCfg
     pan: PanCfg
     controller: ControllerCfg
     task: TaskCfg
     observation: ObservationCfg
-    reward: RewardCfg
+    reward: RewardParams
     startup: StartupCfg
     devices: DevicesCfg
     logging: LoggingCfg
@@ -283,18 +249,6 @@ class Config:
     source: str = ""  # the file it came from
 
     @property
-    def gait_params(self) -> GaitParams:
-        g = self.gait
-        return GaitParams(
-            g.amplitude_rad, g.frequency_hz, g.phase_lag_rad, g.offset_limit_rad,
-            self.robot.joint_limit_rad, self.robot.n_joints,
-        )
-
-    @property
-    def reward_params(self) -> RewardParams:
-        return RewardParams(**dataclasses.asdict(self.reward))
-
-    @property
     def ticks_per_policy_step(self) -> int:
         return int(round(self.rates.policy_period_s * self.rates.tick_hz))
 
@@ -302,19 +256,11 @@ class Config:
         return dataclasses.replace(self, **sections)
 
 
-def _describe(meta: dict, typ) -> str:
-    if meta.get("choices"):
-        return "one of " + ", ".join(str(c) for c in meta["choices"])
-    name = getattr(typ, "__name__", str(typ))
-    if meta.get("lo") is not None:
-        return f"{name} in [{meta['lo']}, {meta['hi']}]"
-    return name
-
-
 class _Loader:
     def __init__(self, source: str):
         self.source = source
         self.base_dir = os.path.dirname(os.path.abspath(source)) if source else os.getcwd()
+        self.loaded: dict[str, object] = {}  # dotted key → value, for the fields copied from another section
 
     def fail(self, key: str, expected: str, got) -> typing.NoReturn:
         raise ConfigError(f"{self.source}: {key}: expected {expected}, got {got!r}")
@@ -323,26 +269,32 @@ class _Loader:
         if not isinstance(data, dict):
             self.fail(prefix or "(top level)", f"a mapping of {cls.__name__}", data)
         hints = typing.get_type_hints(cls)
-        names = {f.name for f in fields(cls)} - {"source"}
+        own = [f for f in fields(cls) if f.name != "source" and not f.metadata.get("copied_from")]
+        names = {f.name for f in own}
         unknown = sorted(set(data) - names, key=str)  # YAML keys may be numbers too
         if unknown:
             self.fail(f"{prefix}{unknown[0]}", f"one of the keys {', '.join(sorted(names))}", unknown[0])
-        values = {}
-        for f in fields(cls):
-            if f.name == "source":
-                continue
-            key = f"{prefix}{f.name}"
-            if f.name not in data:
-                optional = type(None) in typing.get_args(hints[f.name])
-                if f.default is not dataclasses.MISSING and (f.default is not None or optional):
-                    values[f.name] = f.default
-                    continue
-                if f.default_factory is not dataclasses.MISSING:
-                    values[f.name] = f.default_factory()
-                    continue
-                raise ConfigError(f"{self.source}: {key}: missing (expected {_describe(f.metadata, hints[f.name])})")
-            values[f.name] = self.value(hints[f.name], f.metadata, data[f.name], key)
-        return cls(**values)
+        values = {f.name: self.loaded[f.metadata["copied_from"]]
+                  for f in fields(cls) if f.metadata.get("copied_from")}
+        for f in own:
+            values[f.name] = self.field_value(f, hints[f.name], data, prefix)
+            self.loaded[prefix + f.name] = values[f.name]
+        try:
+            return cls(**values)
+        except FieldError as exc:  # a rule across fields of a domain dataclass (its __post_init__)
+            self.fail(prefix + exc.name, exc.expected, exc.got)
+
+    def field_value(self, f: dataclasses.Field, typ, data: dict, prefix: str):
+        key = f"{prefix}{f.name}"
+        if f.name in data:
+            return self.value(typ, f.metadata, data[f.name], key)
+        if not f.metadata.get("required"):
+            optional = type(None) in typing.get_args(typ)
+            if f.default is not dataclasses.MISSING and (f.default is not None or optional):
+                return f.default
+            if f.default_factory is not dataclasses.MISSING:
+                return f.default_factory()
+        raise ConfigError(f"{self.source}: {key}: missing (expected {describe(f.metadata, typ)})")
 
     def value(self, typ, meta, raw, key):
         origin = typing.get_origin(typ)
@@ -365,29 +317,31 @@ class _Loader:
                 self.fail(key, "true or false", raw)
             return raw
         if typ in (int, float):
-            ok = isinstance(raw, (int, float)) and not isinstance(raw, bool) and (typ is float or isinstance(raw, int))
-            if not ok:
-                self.fail(key, _describe(meta, typ), raw)
-            try:
-                val = typ(raw)
-            except OverflowError:  # an integer too large for a float
-                self.fail(key, _describe(meta, typ), raw)
-            if typ is float and not math.isfinite(val):  # .nan / .inf: no key of the schema means anything by them
-                self.fail(key, "a finite " + _describe(meta, typ), raw)
+            val = self.number(typ, meta, raw, key)
         elif typ is str:
             if not isinstance(raw, (str, int)):
                 self.fail(key, "a string", raw)
             val = str(raw)
         else:  # pragma: no cover - schema bug
             raise TypeError(typ)
-        if meta.get("choices") and val not in meta["choices"]:
-            self.fail(key, _describe(meta, typ), raw)
-        if meta.get("lo") is not None and not (meta["lo"] <= val <= meta["hi"]):
-            self.fail(key, _describe(meta, typ), raw)
+        if out_of_spec(meta, val):
+            self.fail(key, describe(meta, typ), raw)
         if meta.get("relpath") and val:
             val = val if os.path.isabs(val) else os.path.normpath(os.path.join(self.base_dir, val))
             if meta.get("file") and not os.path.isfile(val):
                 raise ConfigError(f"{self.source}: {key}: file not found: {val}")
+        return val
+
+    def number(self, typ, meta, raw, key):
+        ok = isinstance(raw, (int, float)) and not isinstance(raw, bool) and (typ is float or isinstance(raw, int))
+        if not ok:
+            self.fail(key, describe(meta, typ), raw)
+        try:
+            val = typ(raw)
+        except OverflowError:  # an integer too large for a float
+            self.fail(key, describe(meta, typ), raw)
+        if typ is float and not math.isfinite(val):  # .nan / .inf: no key of the schema means anything by them
+            self.fail(key, "a finite " + describe(meta, typ), raw)
         return val
 
 
@@ -415,9 +369,6 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
     chans = cfg.devices.joints.channels
     if len(chans) != cfg.robot.n_joints:
         ld.fail("devices.joints.channels", f"{cfg.robot.n_joints} channels, one per joint", f"{len(chans)} channels")
-    for i, ch in enumerate(chans):
-        if not ch.min_us < ch.neutral_us < ch.max_us:
-            ld.fail(f"devices.joints.channels[{i}].neutral_us", "between min_us and max_us", ch.neutral_us)
     if cfg.harness is not None and len(cfg.harness.start) != 3:
         ld.fail("harness.start", "[x_m, y_m, yaw_rad]", cfg.harness.start)
     for i, (lo, hi) in enumerate(_ranges(cfg.sim, ld.source)):
@@ -477,6 +428,15 @@ def load_config(path: str) -> Config:
 
 
 def config_to_dict(cfg: Config) -> dict:
-    data = dataclasses.asdict(cfg)
+    """The YAML mapping `load_config_dict` reads back (copied fields are left out: their section owns them)."""
+    data = _as_dict(cfg)
     data.pop("source", None)
     return {k: v for k, v in data.items() if v is not None}
+
+
+def _as_dict(obj):
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _as_dict(getattr(obj, f.name)) for f in fields(obj) if not f.metadata.get("copied_from")}
+    if isinstance(obj, list):
+        return [_as_dict(v) for v in obj]
+    return obj

@@ -14,15 +14,20 @@ from functools import cached_property
 
 import numpy as np
 
+from firmware_py.schema import spec
+
 
 @dataclass(frozen=True)
 class GaitParams:
-    amplitude_rad: float  # α
-    frequency_hz: float  # ω = 2π·frequency_hz
-    phase_lag_rad: float  # δ, phase step from one joint to the next (towards the tail)
-    offset_limit_rad: float  # |φ_o| is clipped to this
-    joint_limit_rad: float  # every joint command is clipped to ±this (mechanical limit with margin)
-    n_joints: int = 8
+    """The config's `gait` section; the joint limit and count are the robot's, copied in by the loader."""
+
+    amplitude_rad: float = spec(0.0, 1.5)  # α
+    frequency_hz: float = spec(0.05, 5.0)  # ω = 2π·frequency_hz
+    phase_lag_rad: float = spec(-3.15, 3.15)  # δ, phase step from one joint to the next (towards the tail)
+    offset_limit_rad: float = spec(0.0, 1.0)  # |φ_o| is clipped to this
+    # every joint command is clipped to ±this (mechanical limit with margin)
+    joint_limit_rad: float = spec(copied_from="robot.joint_limit_rad")
+    n_joints: int = spec(default=8, copied_from="robot.n_joints")
 
     @cached_property
     def omega_rad_s(self) -> float:

@@ -22,22 +22,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_py.schema import spec
+
 
 @dataclass(frozen=True)
 class RewardParams:
-    c_p: float
-    d1_m: float
-    d2_m: float
-    decay_m: float  # λ above
-    c_e: float  # per metre of progress
-    c_h: float  # ≥ 0; 0 disables the head-stabilisation term (the paper's ablation)
-    phi_star_rad: float
+    """The config's `reward` section."""
+
+    c_p: float = spec(0.0, 100.0)
+    d1_m: float = spec(0.0, 10.0)
+    d2_m: float = spec(0.0, 10.0)  # ≥ d1_m (the loader checks)
+    decay_m: float = spec(1e-3, 10.0)  # λ above
+    c_e: float = spec(0.0, 1000.0)  # per metre of progress
+    c_h: float = spec(0.0, 100.0)  # ≥ 0; 0 disables the head-stabilisation term (the paper's ablation)
+    phi_star_rad: float = spec(0.0, 3.0)
     # Beyond the paper (0 and 0 give eqs. 9–12 exactly; docs/training.md says why):
-    r_p_full_speed_m_s: float = 0.0  # > 0: r_p is paid in proportion to the speed along the path, in full
-    #                                  at this speed and above, nothing standing still or going backwards
-    c_target: float = 0.0  # one-off bonus on reaching the target point
-    c_p_fine: float = 0.0  # > 0: a second, narrow r_p kernel c_p_fine·exp(−|d_p|/decay_fine_m) for precision
-    decay_fine_m: float = 0.05
+    # > 0: r_p is paid in proportion to the speed along the path, in full at this speed and above, nothing
+    # standing still or going backwards
+    r_p_full_speed_m_s: float = spec(0.0, 10.0, default=0.0)
+    c_target: float = spec(0.0, 10000.0, default=0.0)  # one-off bonus on reaching the target point
+    # > 0: a second, narrow r_p kernel c_p_fine·exp(−|d_p|/decay_fine_m) for precision
+    c_p_fine: float = spec(0.0, 100.0, default=0.0)
+    decay_fine_m: float = spec(1e-3, 10.0, default=0.05)
 
 
 @dataclass(frozen=True)

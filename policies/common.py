@@ -149,7 +149,7 @@ def make_batched_env(method: str, cfg: Config | None = None, n_envs: int = 16, n
 
 def action_limits(method: str, cfg: Config) -> tuple[float, int]:
     """(limit in radians, action size) of the environment's action space."""
-    g = cfg.gait_params
+    g = cfg.gait
     if METHODS[method].mode == "hierarchical":
         return g.offset_limit_rad, 1
     return g.joint_limit_rad, g.n_joints

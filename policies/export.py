@@ -152,7 +152,7 @@ def build_graph(p: ActorParams) -> onnx.ModelProto:
 def make_card(method: str, cfg, p: ActorParams, training: dict | None = None) -> dict:
     m = METHODS[method]
     lay = layout(cfg.observation.layout)
-    reward = dataclasses.asdict(cfg.reward_params)
+    reward = dataclasses.asdict(cfg.reward)
     if not m.head_penalty:
         reward["c_h"] = 0.0
     limit, _ = action_limits(method, cfg)
@@ -170,7 +170,7 @@ def make_card(method: str, cfg, p: ActorParams, training: dict | None = None) ->
         },
         "rates": {"tick_hz": cfg.rates.tick_hz, "policy_period_s": cfg.rates.policy_period_s,
                   "physics_step_s": cfg.rates.physics_step_s},
-        "gait": dataclasses.asdict(cfg.gait_params),
+        "gait": dataclasses.asdict(cfg.gait),
         "action": {"kind": m.action_kind, "size": len(p.action_low), "unit": "rad", "low": low, "high": high,
                    "in_graph": "clip to [-1, 1], then low + (a + 1) * (high - low) / 2"},
         "reward": reward,

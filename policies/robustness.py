@@ -99,7 +99,7 @@ class Setting:
 def knob_nominal(name: str, cfg: Config) -> float:
     """The value of a knob that changes nothing (camera_fps: the config's camera rate)."""
     nominal = KNOBS[name].nominal
-    return float(cfg.rates.camera_fps) if nominal is None else float(nominal)
+    return float(cfg.devices.camera.fps) if nominal is None else float(nominal)
 
 
 def configured_ranges(cfg: Config, names=None) -> dict[str, tuple[float, float]]:

@@ -110,7 +110,7 @@ def bench_tick_rest(n: int = 3000) -> dict:
         bus.open()
         for i in range(n):
             t0 = time.perf_counter()
-            q = out_cmd.joint_command(cfg.gait_params, i * 0.02)
+            q = out_cmd.joint_command(cfg.gait, i * 0.02)
             t1 = time.perf_counter()
             bus.targets_frame(q)
             t2 = time.perf_counter()

@@ -106,12 +106,12 @@ def test_sine_point_at_inverts_its_arc_length():
 
 
 def test_gait_reward_and_observation_batches_agree_with_one_robot():
-    g = load_config(DEFAULT_CONFIG).gait_params
+    g = load_config(DEFAULT_CONFIG).gait
     t = np.array([[0.0, 0.02, 0.04], [1.3, 1.32, 1.34]])
     q = gait_angles_batch(g, t, np.array([[0.2], [-0.9]]), np.array([[1.0, 1.0, 1.0], [0.5, 0.5, 0.5]]))
     np.testing.assert_allclose(q[0], gait_angles(g, t[0], 0.2))
     np.testing.assert_allclose(q[1], gait_angles(g, t[1], -0.9, np.full(3, 0.5)))
-    params = load_config(DEFAULT_CONFIG).reward_params
+    params = load_config(DEFAULT_CONFIG).reward
     batch = reward_terms_batch(params, np.array([0.05, 1.2]), np.array([3.0, 3.0]), np.array([2.97, 3.01]),
                                np.array([0.0, 0.0]), np.array([0.2, 0.01]), 0.1, np.array([False, True]))
     for i, (dp, de1, h1, reached) in enumerate([(0.05, 2.97, 0.2, False), (1.2, 3.01, 0.01, True)]):
@@ -133,7 +133,7 @@ def test_perturbed_snakes_get_their_physics_zero_errors_and_sensing():
     from sim_harness.envs.tasks import Task
 
     cfg = load_config(DEFAULT_CONFIG)
-    batch = SnakeBatch(3, "hierarchical", cfg, cfg.reward_params, perturbable=True, seed=4)
+    batch = SnakeBatch(3, "hierarchical", cfg, cfg.reward, perturbable=True, seed=4)
     task = Task("line:y=0.5", (0.0, 0.0, 0.0), 4.5)
     batch.reset(0, task)
     batch.reset(1, task, {"camera_latency_s": 0.1, "camera_fps": 10, "pose_noise_m": 0.02})

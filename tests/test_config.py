@@ -27,7 +27,7 @@ def load(data):
 def test_shipped_robot_config_loads(robot_dict):
     cfg = load(robot_dict)
     assert cfg.ticks_per_policy_step >= 1
-    assert cfg.gait_params.amplitude_rad + cfg.gait_params.offset_limit_rad <= cfg.robot.joint_limit_rad
+    assert cfg.gait.amplitude_rad + cfg.gait.offset_limit_rad <= cfg.robot.joint_limit_rad
     assert os.path.isfile(cfg.localization.intrinsics_file) and os.path.isfile(cfg.localization.marker_map_file)
 
 

@@ -1,4 +1,5 @@
 """Loading a policy on the robot: every way it can be wrong gives one clear error, never a half-started robot."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -22,7 +23,7 @@ def card_for(cfg, kind="gait_offset", **changes):
         "format": CARD_FORMAT,
         "observation": {"size": 10, "d_e_clip_m": cfg.observation.d_e_clip_m},
         "rates": {"tick_hz": cfg.rates.tick_hz, "policy_period_s": cfg.rates.policy_period_s},
-        "gait": dict(vars(cfg.gait_params)),
+        "gait": dataclasses.asdict(cfg.gait),
         "action": {"kind": kind},
     }
     for dotted, value in changes.items():

@@ -2,8 +2,8 @@
 # device endpoints and in the `sim` and `harness` sections. Units are in the key names; angles in radians.
 robot:
   n_joints: 8
-  module_length_m: 0.12          # joint to joint
-  module_mass_kg: 0.416
+  module_length_m: 0.12          # joint to joint; the MuJoCo model is built with it (sim_harness/model.py)
+  module_mass_kg: 0.416          # each module's whole mass, wheels (and the head's servo and camera) included
   joint_limit_rad: 1.0           # every command is clipped to ±this (modules collide beyond ~1.2 rad)
   camera_ahead_of_pan_axis_m: 0.03
   camera_height_m: 0.12
@@ -17,7 +17,6 @@ gait:                            # eq. 7; values and measurements in docs/sim_mo
 rates:
   tick_hz: 50                    # control loop = servo stream rate (the Maestro's 20 ms PWM period)
   policy_period_s: 0.1           # 5 ticks
-  camera_fps: 30
   physics_step_s: 0.01           # harness and training only (2 steps per tick; docs/sim_model.md)
   tick_spin_ms: 0                # 0: sleep to the deadline; with the real-time drop-in (SCHED_FIFO) the wake-up is prompt
   lock_memory: true                 # mlockall at start-up (the unit sets LimitMEMLOCK=infinity)
@@ -30,6 +29,16 @@ localization:
   fix_slow_after_s: 0.5          # no marker fix for this long: gait amplitude scaled down
   fix_stop_after_s: 2.0          # no fix for this long: stop safely rather than steer blind
   slow_amplitude_scale: 0.5
+  estimator:                     # the pose solver's and pan aim's tuning (firmware_py/localization/estimator.py)
+    switch_margin_deg: 15.0      # keep the current marker while the pan reaches it with this to spare
+    min_decision_margin: 0.0     # AprilTag decision margin below which a detection is ignored
+    corner_sigma_px: 0.1         # assumed corner noise: weighs the priors, scales the reported sigmas
+    height_sigma_m: 0.01         # how well camera_height_m is known
+    tilt_sigma_deg: 0.5          # how far from level the camera may be (the head rocks while it crawls)
+    max_reproj_px: 0.5           # largest RMS corner error of a tag in an accepted pose
+    edge_margin_px: 3.0          # tags this close to the frame edge (or one code bit) are not used
+    max_obliqueness_deg: 45.0    # aim marker: keep the board while it is seen within this of face-on
+    max_range_m: 5.0             # aim marker: boards further than this are not aimed at (0.24 m tag: ~30 px)
 
 pan:
   limit_rad: 2.4435              # ±140°
@@ -40,7 +49,8 @@ pan:
 controller:
   kind: policy                   # policy | los | gait
   policy_file: ../../policies/hierarchical.onnx
-  los: {lookahead_m: 0.2, kp: 0.25, kd_s: 0.0}  # tuned over the suite (docs/baselines.md); textbook Δ 1 m, kp 0.2
+  los: {lookahead_m: 0.2, kp: 0.25, kd_s: 0.0, commit_turn_rad: 2.4}  # tuned over the suite (docs/baselines.md);
+  #   textbook Δ 1 m, kp 0.2; commit_turn_rad: heading error beyond which LOS keeps turning the way it turns
   gait_offset_rad: 0.0
 
 task:

@@ -16,21 +16,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware_py.angles import wrap_angle
 from firmware_py.controllers.base import ControlInput, ControlOutput, Controller
 from firmware_py.gait import mean_link_yaw
-
-
-def wrap_angle(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
+from firmware_py.schema import spec
 
 
 @dataclass(frozen=True)
 class LosParams:
-    lookahead_m: float  # Δ, about one body length
-    kp: float
-    kd_s: float
-    offset_limit_rad: float
-    commit_turn_rad: float = 2.4  # |error| above this: keep turning the way it last turned (≈ 137°)
+    """The config's `controller.los` section; the offset limit is the gait's, copied in by the loader."""
+
+    lookahead_m: float = spec(0.05, 10.0)  # Δ, about one body length
+    kp: float = spec(0.0, 20.0)
+    kd_s: float = spec(0.0, 20.0)
+    offset_limit_rad: float = spec(copied_from="gait.offset_limit_rad")
+    # |error| above this: keep turning the way it last turned (≈ 137°)
+    commit_turn_rad: float = spec(1.6, 3.1416, default=2.4)
 
 
 class LineOfSight(Controller):

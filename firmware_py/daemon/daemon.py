@@ -83,7 +83,7 @@ class Daemon:
                  recorder, log, notifier=None, perf_counter=time.perf_counter):
         self.cfg, self.dev, self.controller, self.loc = cfg, devices, controller, localizer
         self.clock, self.rec, self.log, self.notifier, self.perf = clock, recorder, log, notifier, perf_counter
-        self.gait = cfg.gait_params
+        self.gait = cfg.gait
         self.tick_period_s = 1.0 / cfg.rates.tick_hz
         self.ticks_per_policy = cfg.ticks_per_policy_step
         self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m)

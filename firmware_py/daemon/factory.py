@@ -4,14 +4,14 @@ from __future__ import annotations
 from firmware_py.config import Config, ConfigError
 from firmware_py.controllers.base import Controller
 from firmware_py.controllers.gait_only import PlainGait
-from firmware_py.controllers.los import LineOfSight, LosParams
+from firmware_py.controllers.los import LineOfSight
 from firmware_py.controllers.onnx_policy import OnnxPolicy
 from firmware_py.controllers.policy_card import expectation_from
 from firmware_py.daemon.daemon import Devices
 
 
 def policy_expectation(cfg: Config):
-    return expectation_from(cfg.gait_params, cfg.rates.tick_hz, cfg.rates.policy_period_s,
+    return expectation_from(cfg.gait, cfg.rates.tick_hz, cfg.rates.policy_period_s,
                             cfg.observation.d_e_clip_m)
 
 
@@ -22,31 +22,28 @@ def build_controller(cfg: Config, kind: str | None = None, policy_file: str | No
     if kind == "los":
         if cfg.controller.los is None:
             raise ConfigError(f"{cfg.source}: controller.los: missing (needed for the LOS controller)")
-        los = cfg.controller.los
-        return LineOfSight(LosParams(los.lookahead_m, los.kp, los.kd_s, cfg.gait.offset_limit_rad))
+        return LineOfSight(cfg.controller.los)
     if kind == "gait":
         return PlainGait(cfg.controller.gait_offset_rad)
     raise ConfigError(f"{cfg.source}: controller.kind: expected one of policy, los, gait, got {kind!r}")
 
 
 def build_pan(cfg: Config, port: str | None = None):
-    from firmware_py.devices.dynamixel import Ax12aPanAxis, PanCalibration
+    from firmware_py.devices.dynamixel import Ax12aPanAxis
 
     p = cfg.devices.pan
     return Ax12aPanAxis(
         port or p.port, baud=p.baud, servo_id=p.id,
-        calibration=PanCalibration(zero_ticks=p.zero_ticks, direction=p.direction),
+        calibration=p,  # devices.pan is a PanCalibration
         min_angle_rad=-cfg.pan.limit_rad, max_angle_rad=cfg.pan.limit_rad, reply_timeout_s=p.timeout_s,
     )
 
 
 def build_joints(cfg: Config, port: str | None = None):
-    from firmware_py.devices.maestro import JointCalibration, MaestroJointBus
+    from firmware_py.devices.maestro import MaestroJointBus
 
     j = cfg.devices.joints
-    cals = [JointCalibration(c.channel, c.neutral_us, c.us_per_rad, c.direction, c.min_us, c.max_us)
-            for c in j.channels]
-    return MaestroJointBus(port or j.port, cals, baud=j.baud, reply_timeout_s=j.timeout_s, crc=j.crc)
+    return MaestroJointBus(port or j.port, j.channels, baud=j.baud, reply_timeout_s=j.timeout_s, crc=j.crc)
 
 
 def build_camera(cfg: Config, clock):
@@ -75,4 +72,5 @@ def build_localizer(cfg: Config):
 
     loc = cfg.localization
     return build(loc.intrinsics_file, loc.marker_map_file, cfg.robot.camera_ahead_of_pan_axis_m,
-                 cfg.robot.camera_height_m, cfg.pan.limit_rad, loc.decimate, loc.roi_tracking, cfg.pan.aim)
+                 cfg.robot.camera_height_m, cfg.pan.limit_rad, loc.decimate, loc.roi_tracking, cfg.pan.aim,
+                 loc.estimator)

@@ -4,11 +4,11 @@ See docs/localization.md for the frames, sign conventions and measured accuracy.
 """
 from .detector import Detection, TagDetector
 from .estimator import (
+    EstimatorTuning,
     HeadGeometry,
     HeadPose,
     LocalizationEstimator,
     head_pose_from_detection,
-    search_pan_angle,
 )
 from .geometry import (
     PAN_LIMIT_RAD,
@@ -28,11 +28,13 @@ from .intrinsics import (
 )
 from .level_pose import LevelPoseSolution, solve_level_pose
 from .marker_map import Marker, MarkerMap, MarkerMapError, load_marker_map, marker_map_from_dict
+from .pan_aim import PanAim, search_pan_angle
 
 __all__ = [
     "PAN_LIMIT_RAD",
     "CameraIntrinsics",
     "Detection",
+    "EstimatorTuning",
     "HeadGeometry",
     "HeadPose",
     "IntrinsicsError",
@@ -41,6 +43,7 @@ __all__ = [
     "Marker",
     "MarkerMap",
     "MarkerMapError",
+    "PanAim",
     "TagDetector",
     "camera_in_tag_m",
     "distance_m",

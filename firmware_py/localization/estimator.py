@@ -27,6 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
+from firmware_py.schema import spec
+
 from .detector import BITS_ACROSS, Detection, wholly_inside
 from .geometry import (
     PAN_LIMIT_RAD,
@@ -37,12 +40,33 @@ from .geometry import (
     head_yaw_rad,
     required_pan_rad,
     theta_ac_rad,
-    wrap_angle,
 )
 from .intrinsics import CameraIntrinsics
 from .level_pose import LevelPoseSolution, project_level, solve_level_pose, tag_corners_world_m
 from .marker_map import Marker, MarkerMap
+from .pan_aim import PanAim
 from .tag_views import solver_starts, upright
+
+
+@dataclass(frozen=True)
+class EstimatorTuning:
+    """The config's `localization.estimator` section: how the pose solver weighs and refuses evidence, and
+    the pan aim's hand-over limits. The defaults are the values the shipped configs set."""
+
+    # the current marker is kept while the pan needs less than pan.limit_rad less this to face it
+    switch_margin_deg: float = spec(0.0, 90.0, default=15.0)
+    min_decision_margin: float = spec(0.0, 1000.0, default=0.0)  # AprilTag decision margin; below: ignored
+    # assumed corner noise: weighs the priors against the corners and scales the reported sigmas
+    corner_sigma_px: float = spec(0.001, 10.0, default=0.1)
+    height_sigma_m: float = spec(1e-4, 1.0, default=0.01)  # how well the optical centre's height is known
+    # how far from level the camera may be (roll and pitch; the head rocks while it crawls)
+    tilt_sigma_deg: float = spec(1e-6, 30.0, default=0.5)
+    max_reproj_px: float = spec(0.01, 100.0, default=0.5)  # largest RMS corner error of a tag in a solution
+    # tags with a corner nearer the frame edge than this or one code bit (side / 8), whichever is more: unused
+    edge_margin_px: float = spec(0.0, 100.0, default=3.0)
+    # aim "marker": the pan keeps its board while it is seen within this of face-on
+    max_obliqueness_deg: float = spec(1.0, 89.0, default=45.0)
+    max_range_m: float = spec(0.1, 100.0, default=5.0)  # a 0.24 m tag is ~30 px across at 5 m: still decoded
 
 
 @dataclass(frozen=True)
@@ -79,79 +103,51 @@ def head_pose_from_detection(marker: Marker, det_R: np.ndarray, det_t: np.ndarra
                     float(stamp_s), th, float(np.linalg.norm(det_t)), float(cam_w[2]), marker_ids=(marker.id,))
 
 
-def search_pan_angle(elapsed_s: float, start_rad: float = 0.0, direction: int = 1, sweep_rad_s: float = 1.0,
-                     limit_rad: float = PAN_LIMIT_RAD) -> float:
-    """Acquire sweep: a triangle wave between ±limit at `sweep_rad_s`, from `start_rad` heading `direction`.
-
-    Start where the marker was last seen (the last pan command), heading the way it was drifting, so a marker
-    lost off one edge is usually found within the first leg. Pure function of time: the loop needs no state.
-    """
-    if limit_rad <= 0:
-        return 0.0
-    span = 2.0 * limit_rad
-    # unfold the triangle into a sawtooth coordinate u ∈ [0, 2·span): u < span rising, else falling
-    start = float(np.clip(start_rad, -limit_rad, limit_rad)) + limit_rad
-    u0 = start if direction >= 0 else 2.0 * span - start
-    u = (u0 + sweep_rad_s * max(0.0, elapsed_s)) % (2.0 * span)
-    pos = u if u <= span else 2.0 * span - u
-    return pos - limit_rad
-
-
-HANDOVER_HOLD_CALLS = 75
 _TRACK_FROM_LAST_S = 0.5  # a solution at most this old is a start good enough to solve from alone
 _MAX_PRIOR_SIGMAS = 5.0  # a solution this many σ from level fits the corners by tilting, not by being right
 
 class LocalizationEstimator:
     def __init__(self, marker_map: MarkerMap, geometry: HeadGeometry, pan_limit_rad: float = PAN_LIMIT_RAD,
-                 switch_margin_rad: float = math.radians(15.0), min_decision_margin: float = 0.0,
-                 corner_sigma_px: float = 0.1, height_sigma_m: float = 0.01,
-                 tilt_sigma_rad: float = math.radians(0.5), max_reproj_px: float = 0.5,
-                 edge_margin_px: float = 3.0, intrinsics: CameraIntrinsics | None = None,
-                 aim: str = "square", max_obliqueness_rad: float = math.radians(45.0)):
-        """`corner_sigma_px`: assumed corner noise; weighs the priors against the corners and scales the
-        reported sigmas. `height_sigma_m`: how well the optical centre's height is known; `tilt_sigma_rad`:
-        how far from level the camera may be (roll and pitch; the head rocks while it crawls). `max_reproj_px`:
-        the largest RMS corner error a tag may have in an accepted solution (see the module docstring for
-        what happens otherwise). `edge_margin_px`: tags with a corner nearer
-        the frame edge than this or one code bit (side / 8), whichever is more, are not used.
-        `intrinsics`: the pinhole (fx, fy, cx, cy) of the (undistorted) corners; `update` needs it.
-        `aim`: "square" (the paper's pan rule) or "marker" (look at the board; see pan_command). With "marker"
-        the pan keeps its board while it is seen within `max_obliqueness_rad` of face-on, then moves to the
-        visible board seen most face-on."""
-        if aim not in ("square", "marker"):
-            raise ValueError(f"aim must be 'square' or 'marker', got {aim!r}")
-        self.aim, self.max_obliqueness_rad = aim, float(max_obliqueness_rad)
-        self.max_range_m = 5.0  # a 0.24 m tag is ~30 px across at 5 m: still decoded at 640×480
-        self._last_pan_cmd: float | None = None
-        self._hold = 0  # calls left during which a new board is kept (see _handover)
-        self._centres: dict[int, np.ndarray] = {}
+                 tuning: EstimatorTuning = EstimatorTuning(), intrinsics: CameraIntrinsics | None = None,
+                 aim: str = "square"):
+        """`tuning`: the config's localization.estimator (see EstimatorTuning). `intrinsics`: the pinhole
+        (fx, fy, cx, cy) of the (undistorted) corners; `update` needs it. `aim`: "square" (the paper's pan
+        rule) or "marker" (look at the board); pan_aim.py has both."""
+        self.tuning = tuning
+        self.pan = PanAim(marker_map, pan_limit_rad, math.radians(tuning.switch_margin_deg), aim,
+                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m)
+        self.tilt_sigma_rad = math.radians(tuning.tilt_sigma_deg)
         self.marker_map = marker_map
         self.geometry = geometry
-        self.pan_limit_rad = float(pan_limit_rad)
-        self.switch_margin_rad = float(switch_margin_rad)
-        self.min_decision_margin = float(min_decision_margin)
-        self.corner_sigma_px = float(corner_sigma_px)
-        self.height_sigma_m = float(height_sigma_m)
-        self.tilt_sigma_rad = float(tilt_sigma_rad)
-        self.max_reproj_px = float(max_reproj_px)
-        self.edge_margin_px = float(edge_margin_px)
         self.intrinsics = intrinsics
-        self.marker_id: int | None = None  # the marker the pan axis follows
         self.last: HeadPose | None = None
         self.last_solution: LevelPoseSolution | None = None
         self._map_corners = None  # cache for expected_corners_px
         self._world: dict[tuple, np.ndarray] = {}  # (tag id, size) → world corners
         self._history: deque = deque(maxlen=2)  # (stamp, camera xyz, θ_head) of the last solutions
 
+    @property
+    def marker_id(self) -> int | None:
+        """The marker the pan axis follows (the pan aim's)."""
+        return self.pan.marker_id
+
+    @marker_id.setter
+    def marker_id(self, marker_id: int | None) -> None:
+        self.pan.marker_id = marker_id
+
+    @property
+    def pan_limit_rad(self) -> float:
+        return self.pan.limit_rad
+
     def _candidates(self, detections: list[Detection]) -> list[tuple[Detection, Marker]]:
         out = []
         k = self.intrinsics
         for d in detections:
             marker = self.marker_map.get(d.id)
-            if marker is None or d.decision_margin < self.min_decision_margin:
+            if marker is None or d.decision_margin < self.tuning.min_decision_margin:
                 continue
             # a tag cut by the frame edge decodes, misplaced
-            if k.width is not None and not wholly_inside(d.corners_px, k.width, k.height, self.edge_margin_px):
+            if k.width is not None and not wholly_inside(d.corners_px, k.width, k.height, self.tuning.edge_margin_px):
                 continue
             out.append((upright(d), marker))
         return out
@@ -168,7 +164,8 @@ class LocalizationEstimator:
         world = np.array([self._world_corners(m, d.tag_size_m) for d, m in cands])
         image = np.array([d.corners_px for d, _ in cands])
         args = (world, image, (k.fx, k.fy, k.cx, k.cy))
-        kw = dict(height_sigma_m=self.height_sigma_m, yaw_prior=prior_yaw, corner_sigma_px=self.corner_sigma_px,
+        t = self.tuning
+        kw = dict(height_sigma_m=t.height_sigma_m, yaw_prior=prior_yaw, corner_sigma_px=t.corner_sigma_px,
                   tilt_sigma_rad=self.tilt_sigma_rad)
         last = self.last_solution
         if (last is not None and len(cands) >= 2 and self.last is not None
@@ -202,7 +199,7 @@ class LocalizationEstimator:
         return float(xyz[0]), float(xyz[1]), float(xyz[2]), wrap_angle(head + pan_rad)
 
     def _fits(self, sol: LevelPoseSolution | None) -> bool:
-        return sol is not None and float(sol.tag_rms_px.max()) <= self.max_reproj_px
+        return sol is not None and float(sol.tag_rms_px.max()) <= self.tuning.max_reproj_px
 
     def update(self, detections: list[Detection], pan_angle_at_capture_rad: float, stamp_s: float,
                head_yaw_prior: tuple[float, float] | None = None) -> HeadPose | None:
@@ -239,15 +236,15 @@ class LocalizationEstimator:
         if max(abs(sol.roll_rad), abs(sol.pitch_rad)) > _MAX_PRIOR_SIGMAS * self.tilt_sigma_rad:
             return None  # only a tilted camera fits these corners: a wrong map entry or tag size, not the robot
         psi = sol.camera_yaw_rad
-        reach = self.pan_limit_rad - self.switch_margin_rad
+        reach = self.pan.reach_rad
         # (detection, marker, θ_ac from the solved yaw, pan needed to face it squarely)
         rows = [(d, m, wrap_angle(m.beta_rad - psi)) for d, m in cands]
         rows = [(d, m, th, required_pan_rad(th, pan)) for d, m, th in rows]
         cam = sol.camera_xyz_m
-        if self.aim == "marker":  # the pan aims at a board; pan_command hands over between boards
+        if self.pan.aim == "marker":  # the pan aims at a board; pan_command hands over between boards
             chosen = next((r for r in rows if r[1].id == self.marker_id), None)
             if chosen is None and self.marker_id is None:  # first fix: the visible board seen most face-on
-                chosen = min(rows, key=lambda r: (round(self._obliqueness(r[1], cam) / 0.17), -r[0].area_px, r[0].id))
+                chosen = min(rows, key=lambda r: (round(self.pan.obliqueness(r[1], cam) / 0.17), -r[0].area_px, r[0].id))
             if chosen is None:  # the pan's board is out of view this frame: report the pose via another tag
                 self.last_solution = sol
                 return self._pose(max(rows, key=lambda r: r[0].area_px), sol, psi, pan, rows, stamp_s, False)
@@ -306,7 +303,7 @@ class LocalizationEstimator:
         # all tags at once (a per-tag loop of small numpy calls cost 0.3 ms a frame): wholly_inside (its
         # clearance in array form) less the slack, in front of the camera, tall enough
         lo, hi = px.min(axis=1), px.max(axis=1)  # (n, 2)
-        clear = np.maximum(self.edge_margin_px, (hi - lo).max(axis=1) / BITS_ACROSS) - slack_px
+        clear = np.maximum(self.tuning.edge_margin_px, (hi - lo).max(axis=1) / BITS_ACROSS) - slack_px
         keep = ((depth > 0.1).all(axis=1) & (lo.min(axis=1) >= clear) & (hi[:, 0] <= k.width - 1 - clear)
                 & (hi[:, 1] <= k.height - 1 - clear) & (hi[:, 1] - lo[:, 1] >= min_side_px))
         return {int(i): c for i, c in zip(ids[ok][keep], px[keep])}
@@ -316,89 +313,12 @@ class LocalizationEstimator:
         return math.inf if self.last is None else max(0.0, now_s - self.last.stamp_s)
 
     def pan_command(self, head_yaw_rad: float, head_xy_m=None) -> float | None:
-        """The pan angle for the current marker, clamped to ±pan_limit; None before the first fix.
-
-        aim "square" (the paper, eq. 3 generalised): θ_PT = wrap(β_m − θ_head), the image plane parallel to
-        the marker's. aim "marker": θ_PT = wrap(bearing(head → marker board) − θ_head), the camera looks at
-        the board, so it stays in the middle of the image as the robot drives past it; the square-on rule lets
-        a board slide out of view once the robot is sideways of it by ~0.6 × its distance. `head_yaw_rad` and
-        `head_xy_m` are the caller's best current estimates (predicted between fixes).
-        """
-        if self.marker_id is None:
-            return None
-        if self.aim == "marker" and head_xy_m is not None:
-            self.marker_id = self._handover(head_xy_m, head_yaw_rad)
-            target = wrap_angle(self._aim_yaw(self.marker_map.get(self.marker_id), head_xy_m) - head_yaw_rad)
-        else:
-            target = wrap_angle(self.marker_map.get(self.marker_id).beta_rad - head_yaw_rad)
-        lim = self.pan_limit_rad
-        if abs(target) > lim:  # behind, in the pan's dead zone: wait at the limit on the side the pan is on,
-            side = self._last_pan_cmd if self._last_pan_cmd else target  # never swing it round the front
-            target = math.copysign(lim, side)
-        self._last_pan_cmd = float(target)
-        return self._last_pan_cmd
-
-    def _handover(self, head_xy_m, head_yaw_rad: float) -> int:
-        """The board the pan should look at: the current one while it is seen within max_obliqueness of
-        face-on, within max_range_m and within the pan's reach less the switch margin; otherwise the board
-        that is, seen most face-on (then nearest). Chosen from the map, so the pan turns to the next board
-        before the current one is lost: the paper's future work, selecting a marker in the direction the
-        head faces."""
-        reach = self.pan_limit_rad - self.switch_margin_rad
-        here = np.asarray(head_xy_m, dtype=float)
-
-        def feasible(m, slack_rad: float = 0.0) -> bool:
-            pan = wrap_angle(self._aim_yaw(m, here) - head_yaw_rad)
-            return (float(np.hypot(*(self._board_centre(m) - here))) <= self.max_range_m
-                    and abs(pan) <= min(reach + slack_rad, self.pan_limit_rad)
-                    and self._obliqueness(m, here) <= self.max_obliqueness_rad + slack_rad)
-
-        current = self.marker_map.get(self.marker_id)
-        # hysteresis: the head swings ±0.26 rad with the gait, so a board at the edge of the rules would be
-        # dropped and taken back every half wave; the current board keeps 10° of slack on both rules, and a
-        # board just handed over to is kept for HANDOVER_HOLD_CALLS calls (1.5 s at 50 Hz) if the pan reaches it
-        self._hold = max(0, self._hold - 1)
-        if current is not None and (feasible(current, math.radians(10.0))
-                                    or (self._hold and feasible(current, self.switch_margin_rad))):
-            return current.id
-        options = [m for m in self.marker_map.markers.values() if feasible(m)]
-        if not options:
-            return self.marker_id
-        seen = set(self.last.marker_ids) if self.last is not None else set()
-        now = self._last_pan_cmd or 0.0
-
-        def swing(m) -> float:  # how far the pan must turn to it
-            return abs(wrap_angle(self._aim_yaw(m, here) - head_yaw_rad) - now)
-
-        # a board already in the image first, then the shortest swing of the pan (the view goes empty while
-        # it turns: 6 rad/s at best), then the most face-on, then the nearest
-        best = min(options, key=lambda m: (m.id not in seen, round(swing(m) / 0.35),
-                                           round(self._obliqueness(m, here) / 0.17),
-                                           float(np.hypot(*(self._board_centre(m) - here))), m.id))
-        self._hold = HANDOVER_HOLD_CALLS
-        return best.id
-
-    def _board_centre(self, marker: Marker) -> np.ndarray:
-        """Centre of the board a tag sits on: the mean of the mapped tags within 0.6 m facing the same way
-        (a board with two tags is looked at between them, so both stay in view)."""
-        if marker.id not in self._centres:
-            near = [m.position_m[:2] for m in self.marker_map.markers.values()
-                    if np.hypot(*(m.position_m[:2] - marker.position_m[:2])) <= 0.6
-                    and abs(wrap_angle(m.facing_yaw_rad - marker.facing_yaw_rad)) < 0.1]
-            self._centres[marker.id] = np.mean(near, axis=0)
-        return self._centres[marker.id]
-
-    def _aim_yaw(self, marker: Marker, from_xy) -> float:
-        c = self._board_centre(marker)
-        return math.atan2(c[1] - from_xy[1], c[0] - from_xy[0])
-
-    def _obliqueness(self, marker: Marker, from_xy) -> float:
-        """How far off its face normal the board is seen (0 = face on)."""
-        return abs(wrap_angle(self._aim_yaw(marker, from_xy) - marker.beta_rad))
+        """The pan angle for the current marker, clamped to ±pan_limit; None before the first fix
+        (PanAim.command; `head_xy_m` lets aim "marker" hand over to the next board)."""
+        return self.pan.command(head_yaw_rad, head_xy_m, self.last.marker_ids if self.last is not None else ())
 
     def reset(self) -> None:
-        self.marker_id = None
-        self._last_pan_cmd = None
+        self.pan.reset()
         self.last = None
         self.last_solution = None
         self._history.clear()

@@ -22,12 +22,9 @@ import math
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
+
 PAN_LIMIT_RAD = math.radians(140.0)  # AX-12A used within ±140°
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap to [−π, π)."""
-    return (float(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def theta_ac_rad(pose_R: np.ndarray) -> float:

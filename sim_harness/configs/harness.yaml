@@ -3,8 +3,8 @@
 # (tests/test_config.py checks it). Units are in the key names; angles in radians.
 robot:
   n_joints: 8
-  module_length_m: 0.12          # joint to joint
-  module_mass_kg: 0.416
+  module_length_m: 0.12          # joint to joint; the MuJoCo model is built with it (sim_harness/model.py)
+  module_mass_kg: 0.416          # each module's whole mass, wheels (and the head's servo and camera) included
   joint_limit_rad: 1.0           # every command is clipped to ±this (modules collide beyond ~1.2 rad)
   camera_ahead_of_pan_axis_m: 0.03
   camera_height_m: 0.12
@@ -18,7 +18,6 @@ gait:                            # eq. 7; values and measurements in docs/sim_mo
 rates:
   tick_hz: 50                    # control loop = servo stream rate (the Maestro's 20 ms PWM period)
   policy_period_s: 0.1           # 5 ticks
-  camera_fps: 10                 # the harness renders only the frames the loop uses (docs/harness.md)
   physics_step_s: 0.01           # harness and training only (2 steps per tick; docs/sim_model.md)
   tick_spin_ms: 2                # real-time runs (make soak): 2 ms of polling per tick, ~10 % of a core
   lock_memory: false                # make soak turns it on (tests run many daemons in one process)
@@ -31,6 +30,16 @@ localization:
   fix_slow_after_s: 0.5          # no marker fix for this long: gait amplitude scaled down
   fix_stop_after_s: 2.0          # no fix for this long: stop safely rather than steer blind
   slow_amplitude_scale: 0.5
+  estimator:                     # the pose solver's and pan aim's tuning (firmware_py/localization/estimator.py)
+    switch_margin_deg: 15.0      # keep the current marker while the pan reaches it with this to spare
+    min_decision_margin: 0.0     # AprilTag decision margin below which a detection is ignored
+    corner_sigma_px: 0.1         # assumed corner noise: weighs the priors, scales the reported sigmas
+    height_sigma_m: 0.01         # how well camera_height_m is known
+    tilt_sigma_deg: 0.5          # how far from level the camera may be (the head rocks while it crawls)
+    max_reproj_px: 0.5           # largest RMS corner error of a tag in an accepted pose
+    edge_margin_px: 3.0          # tags this close to the frame edge (or one code bit) are not used
+    max_obliqueness_deg: 45.0    # aim marker: keep the board while it is seen within this of face-on
+    max_range_m: 5.0             # aim marker: boards further than this are not aimed at (0.24 m tag: ~30 px)
 
 pan:
   limit_rad: 2.4435              # ±140°
@@ -41,7 +50,8 @@ pan:
 controller:
   kind: los                      # policy | los | gait (python -m sim_harness run --controller overrides)
   policy_file: ../../policies/hierarchical.onnx
-  los: {lookahead_m: 0.2, kp: 0.25, kd_s: 0.0}  # tuned over the suite (docs/baselines.md); textbook Δ 1 m, kp 0.2
+  los: {lookahead_m: 0.2, kp: 0.25, kd_s: 0.0, commit_turn_rad: 2.4}  # tuned over the suite (docs/baselines.md);
+  #   textbook Δ 1 m, kp 0.2; commit_turn_rad: heading error beyond which LOS keeps turning the way it turns
   gait_offset_rad: 0.0
 
 task:
@@ -133,7 +143,6 @@ harness:
   duration_s: 40.0
   render_width: 640
   render_height: 480
-  render_fps: 10
   seed: 0
   faults: ""
   maestro_board:                 # the simulated board set up as docs/devices.md asks (the twin's default: factory)

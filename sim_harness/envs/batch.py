@@ -57,7 +57,7 @@ class SnakeBatch:
         if cfg.sim is None:
             raise ValueError(f"{cfg.source}: the environments need a `sim` section")
         self.n, self.mode, self.cfg, self.reward_params = n, mode, cfg, reward
-        self.gait = cfg.gait_params
+        self.gait = cfg.gait
         self.layout = layout(cfg.observation.layout)
         self.model = sim.build_model(timestep_s=cfg.rates.physics_step_s)
         self.models = [self.model] * n

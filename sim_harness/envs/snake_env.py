@@ -35,12 +35,12 @@ def env_config(config: str | Config | None) -> Config:
 
 
 def reward_params_for(cfg: Config, head_penalty: bool):
-    params = cfg.reward_params
+    params = cfg.reward
     return params if head_penalty else dataclasses.replace(params, c_h=0.0)  # the paper's ablation
 
 
 def spaces_for(mode: str, cfg: Config, obs_size: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-    g = cfg.gait_params
+    g = cfg.gait
     limit = g.offset_limit_rad if mode == "hierarchical" else g.joint_limit_rad
     n = 1 if mode == "hierarchical" else g.n_joints
     return (gym.spaces.Box(-limit, limit, (n,), dtype=np.float32),

@@ -23,9 +23,9 @@ import numpy as np
 import serial
 
 from firmware_py.devices.dynamixel import ax12a_table as ax
-from firmware_py.devices.dynamixel.calibration import PanCalibration
+from firmware_py.devices.dynamixel.pan_mount import PanCalibration
 from firmware_py.devices.maestro import protocol as mp
-from firmware_py.devices.maestro.calibration import JointCalibration
+from firmware_py.devices.maestro.channels import JointCalibration
 from sim_harness.twins.ax12a_twin import INST_READ, INST_WRITE, BROADCAST_ID, Protocol1Framer, checksum
 from sim_harness.twins.maestro_wire import MaestroCommandParser
 

@@ -31,7 +31,7 @@ import math
 import time
 
 from firmware_py.devices.dynamixel import ax12a_table as ax
-from firmware_py.devices.dynamixel.calibration import PanCalibration
+from firmware_py.devices.dynamixel.pan_mount import PanCalibration
 
 from .pty_twin import PtyTwin
 

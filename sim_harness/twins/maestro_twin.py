@@ -32,7 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from firmware_py.devices.maestro import protocol as mp
-from firmware_py.devices.maestro.calibration import JointCalibration
+from firmware_py.devices.maestro.channels import JointCalibration
 
 from .maestro_wire import MaestroCommandParser
 from .pty_twin import PtyTwin

@@ -37,7 +37,7 @@ from ..base import (
 )
 from ..serial_port import PORT_ERRORS, set_low_latency
 from . import ax12a_table as ax
-from .calibration import PanCalibration
+from .pan_mount import PanCalibration
 
 T = ax.CONTROL_TABLE
 _STATUS_PACKET_BYTES = 6  # FF FF id length error checksum: the status packet of a write

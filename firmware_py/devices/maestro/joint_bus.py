@@ -29,7 +29,7 @@ from ..base import (
 )
 from ..serial_port import PORT_ERRORS, set_low_latency
 from . import protocol as mp
-from .calibration import JointCalibration
+from .channels import JointCalibration
 
 
 class MaestroJointBus(JointBus):
