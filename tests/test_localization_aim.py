@@ -53,5 +53,5 @@ def test_a_board_behind_with_no_other_waits_at_the_limit_on_its_side():
 def test_obliqueness_is_zero_face_on_and_grows_sideways():
     est = estimator("marker")
     board0 = MAP.get(0)
-    assert est._obliqueness(board0, (2.2, 0.0)) == pytest.approx(0.0, abs=1e-9)
-    assert est._obliqueness(board0, (2.2 + 3.3, 0.0)) == pytest.approx(math.pi / 4)
+    assert est.pan.obliqueness(board0, (2.2, 0.0)) == pytest.approx(0.0, abs=1e-9)
+    assert est.pan.obliqueness(board0, (2.2 + 3.3, 0.0)) == pytest.approx(math.pi / 4)

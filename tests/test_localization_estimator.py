@@ -8,6 +8,7 @@ import pytest
 from firmware_py.localization import (
     CameraIntrinsics,
     Detection,
+    EstimatorTuning,
     HeadGeometry,
     LocalizationEstimator,
     Marker,
@@ -45,7 +46,7 @@ def seen(tag_id, head_xy, head_yaw, pan, marker=None, margin=50.0, height=GEOM.c
 
 
 def est():
-    return LocalizationEstimator(MAP, GEOM, pan_limit_rad=PAN_LIMIT_RAD, switch_margin_rad=math.radians(15),
+    return LocalizationEstimator(MAP, GEOM, pan_limit_rad=PAN_LIMIT_RAD, tuning=EstimatorTuning(switch_margin_deg=15.0),
                                  intrinsics=K_UNBOUNDED)
 
 
@@ -58,7 +59,7 @@ def test_single_marker_pose():
 
 
 def test_unknown_and_weak_tags_ignored():
-    e = LocalizationEstimator(MAP, GEOM, min_decision_margin=20.0, intrinsics=K_UNBOUNDED)
+    e = LocalizationEstimator(MAP, GEOM, tuning=EstimatorTuning(min_decision_margin=20.0), intrinsics=K_UNBOUNDED)
     stranger = seen(0, (0.0, 0.5), 1.5, 0.0, marker=Marker(99, np.array([0.3, 3.0, 0.25]), -math.pi / 2))
     assert e.update([stranger], 0.0, 1.0) is None
     assert e.update([seen(0, (0.0, 0.5), 1.5, 0.0, margin=5.0)], 0.0, 1.0) is None

@@ -11,6 +11,7 @@ import pytest
 
 from firmware_py.localization import (
     CameraIntrinsics,
+    EstimatorTuning,
     HeadGeometry,
     LocalizationEstimator,
     Marker,
@@ -195,7 +196,8 @@ def test_rolled_camera_two_tags():
         img = frame((x, y), yaw, pan, (5, 7), roll_rad=math.radians(0.4) * (-1) ** i, seed=i, geom=low)
         dets = TagDetector().detect(img, K, SIZE_M)
         free.append(errors(LocalizationEstimator(MAP, low, intrinsics=K).update(dets, pan, 0.0), x, y, yaw)[0])
-        forced = LocalizationEstimator(MAP, low, intrinsics=K, tilt_sigma_rad=1e-6, max_reproj_px=10.0)
+        forced = LocalizationEstimator(MAP, low, intrinsics=K,
+                                       tuning=EstimatorTuning(tilt_sigma_deg=math.degrees(1e-6), max_reproj_px=10.0))
         level.append(errors(forced.update(dets, pan, 0.0), x, y, yaw)[0])
     assert np.mean(free) < 0.015 and np.mean(level) > 3 * np.mean(free)
 
