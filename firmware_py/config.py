@@ -39,8 +39,8 @@ class RobotCfg:
     n_joints: int = _f(8, 8)
     # the MuJoCo model is built with these (sim_harness.model.build_model): joint to joint, and each
     # module's whole mass (head: body, pan servo and camera; the others: body and wheels)
-    module_length_m: float = _f(0.03, 0.5)
-    module_mass_kg: float = _f(0.01, 5.0)
+    module_length_m: float = _f(0.1, 0.5)  # the body boxes are 0.09 m long
+    module_mass_kg: float = _f(0.25, 5.0)  # the head module's servo, camera and wheels alone are 0.22 kg
     joint_limit_rad: float = _f(0.1, 1.6)  # commands are clipped to ±this
     camera_ahead_of_pan_axis_m: float = _f(-0.2, 0.2)  # optical centre ahead of the pan axis
     camera_height_m: float = _f(0.0, 1.0)

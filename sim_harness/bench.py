@@ -135,7 +135,7 @@ def bench_simulator(seconds_sim: float = 30.0, repeats: int = 3) -> dict:
 
     env = gym.make("SnakeHierarchical-v0").unwrapped
     steps = int(seconds_sim / env.cfg.rates.policy_period_s)
-    model = sim.build_model(timestep_s=env.cfg.rates.physics_step_s)
+    model = sim.build_model(timestep_s=env.cfg.rates.physics_step_s, robot=env.cfg.robot)
     data = mujoco.MjData(model)
     idx = sim.SnakeIndex.of(model)
     actions = np.random.default_rng(0).uniform(-0.1, 0.1, size=(steps, 1)).astype(np.float32)

@@ -131,7 +131,7 @@ class Harness:
         _refuse_faults_on_real_devices(faults, hil)
         realtime = realtime or bool(hil)  # a real device runs at its own pace
         marker_map = _marker_map_dict(cfg.localization.marker_map_file)
-        self.model = sim.build_model(marker_map, timestep_s=cfg.rates.physics_step_s)
+        self.model = sim.build_model(marker_map, timestep_s=cfg.rates.physics_step_s, robot=cfg.robot)
         if any(k in self.perturb for k in PHYSICS_KNOBS):  # friction, mass, servos
             apply_physics(self.model, self.perturb, NominalPhysics.of(self.model))
         self.data = mujoco.MjData(self.model)

@@ -12,13 +12,13 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import structlog
 
 from sim_harness import markers
 
 SNAKE_XML = Path(__file__).with_name("assets") / "snake.xml"
 N_MODULES = 9
 N_JOINTS = 8
-MODULE_LENGTH_M = 0.12  # joint to joint; must match assets/snake.xml
 WHEEL_RADIUS_M = 0.025  # the root body's origin sits this high when the wheels touch the floor
 BOARD_THICKNESS_M = 0.005
 _TEX_PX_PER_BIT = 16  # 192 px board texture: crisp at the distances the camera sees it
@@ -27,8 +27,6 @@ _TEX_PX_PER_BIT = 16  # 192 px board texture: crisp at the distances the camera 
 def _log_mujoco_warning(message: str) -> None:
     """MuJoCo's own handler appends its warnings to MUJOCO_LOG.TXT in the working directory (a file left in
     the user's folder by a run that went unstable); here they go to the run's log instead."""
-    import structlog
-
     structlog.get_logger("mujoco").warning("mujoco_warning", message=message)
 
 
@@ -91,14 +89,35 @@ def add_marker_boards(spec: mujoco.MjSpec, boards: Iterable[MarkerBoard], tag_si
                       contype=0, conaffinity=0, density=0)
 
 
-def build_model(marker_map: Mapping[str, Any] | Any | None = None, *, timestep_s: float | None = None
-                ) -> mujoco.MjModel:
+def set_module_size(spec: mujoco.MjSpec, module_length_m: float, module_mass_kg: float) -> None:
+    """Joint spacing and module mass from the config (robot.module_length_m, module_mass_kg): module k+1
+    sits one module length behind module k, its joint half a length ahead of its axle, and each module's
+    body box takes whatever mass its wheels (and the head's servo and camera) leave. The boxes and wheels
+    keep their size, so the config's range starts above the 0.09 m box."""
+    for k in range(1, N_MODULES + 1):
+        body = spec.body(f"m{k}")
+        parts = list(body.geoms) + (list(spec.body("pan").geoms) if k == 1 else [])
+        others = sum(g.mass for g in parts if g.name != f"m{k}_body" and not np.isnan(g.mass))
+        if module_mass_kg <= others:
+            raise ValueError(f"module mass {module_mass_kg} kg: module {k}'s other parts alone weigh {others:.3f} kg")
+        spec.geom(f"m{k}_body").mass = module_mass_kg - others
+        if k > 1:
+            body.pos = [-module_length_m, 0.0, 0.0]
+            body.joints[0].pos = [module_length_m / 2, 0.0, 0.0]
+
+
+def build_model(marker_map: Mapping[str, Any] | Any | None = None, *, timestep_s: float | None = None,
+                robot: Any | None = None) -> mujoco.MjModel:
     """Compile the snake, plus marker boards when a marker map is given.
 
     marker_map: {"tag_size_m": float, "markers": [{"id", "position_m", "facing_yaw_rad"}, ...]} (or an
-    object with those attributes). timestep_s overrides the XML's physics step.
+    object with those attributes). timestep_s overrides the XML's physics step. robot: the config's
+    `robot` section (module_length_m, module_mass_kg); None keeps the XML's, which are the shipped configs'
+    (tests/test_sim_model.py checks they agree).
     """
     spec = mujoco.MjSpec.from_file(str(SNAKE_XML))
+    if robot is not None:
+        set_module_size(spec, robot.module_length_m, robot.module_mass_kg)
     if marker_map is not None:
         boards, tag_size = parse_marker_map(marker_map)
         add_marker_boards(spec, boards, tag_size)

@@ -1,7 +1,9 @@
 """The MuJoCo snake: structure, sign conventions, open-loop slithering, marker boards that detect."""
 from __future__ import annotations
 
+import dataclasses
 import os
+import pathlib
 
 # MuJoCo picks its GL backend when first imported; headless machines have only EGL (Makefile sets it too).
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -9,7 +11,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 import pytest
+import yaml
 
+from firmware_py.config import load_config
 from firmware_py.gait import GaitParams, gait_angles, link_yaws, mean_link_yaw
 from firmware_py.localization.detector import TagDetector
 from firmware_py.localization.intrinsics import CameraIntrinsics
@@ -75,23 +79,46 @@ def test_camera_height_and_head_site(snake):
     assert sm.camera_yaw(d, idx) == pytest.approx(0.7)
 
 
+ROBOT_YAML = pathlib.Path(__file__).parents[1] / "firmware_py" / "configs" / "robot.yaml"
+
+
+def _module_masses(m: mujoco.MjModel) -> list[float]:
+    """Each module's mass: its body, and for the head the pan body (servo horn and camera) on it."""
+    body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"m{k}") for k in range(1, 10)]
+    pan = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pan")
+    return [float(m.body_mass[b] + (m.body_mass[pan] if k == 0 else 0.0)) for k, b in enumerate(body)]
+
+
+def _joint_gap_m(m: mujoco.MjModel) -> float:
+    d = mujoco.MjData(m)
+    sm.reset(m, d, sm.SnakeIndex.of(m))
+    j = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"j{i}") for i in (1, 2)]
+    return float(np.linalg.norm(d.xanchor[j[0]] - d.xanchor[j[1]]))
+
+
+def test_module_length_and_mass_come_from_the_config(snake):
+    """build_model(robot=cfg.robot) sets the joint spacing and module masses; the XML's own (robot=None)
+    are the shipped config's, so both give the same model."""
+    robot = load_config(str(ROBOT_YAML)).robot
+    m_xml, _ = snake
+    m_cfg = sm.build_model(robot=robot)
+    for m in (m_xml, m_cfg):
+        assert _joint_gap_m(m) == pytest.approx(robot.module_length_m, abs=1e-12)
+        np.testing.assert_allclose(_module_masses(m), robot.module_mass_kg, atol=1e-12)
+    other = sm.build_model(robot=dataclasses.replace(robot, module_length_m=0.15, module_mass_kg=0.5))
+    assert _joint_gap_m(other) == pytest.approx(0.15, abs=1e-12)
+    np.testing.assert_allclose(_module_masses(other), 0.5, atol=1e-12)
+    with pytest.raises(ValueError, match="other parts"):
+        sm.build_model(robot=dataclasses.replace(robot, module_mass_kg=0.2))
+
+
 def test_geometry_agrees_with_robot_config(snake):
     """The model's geometry is the robot's: robot.yaml (the config the localisation uses) must agree."""
-    import pathlib
-
-    import yaml
-
-    cfg_path = pathlib.Path(__file__).parents[1] / "firmware_py" / "configs" / "robot.yaml"
-    cfg = yaml.safe_load(cfg_path.read_text())
+    cfg = yaml.safe_load(ROBOT_YAML.read_text())
     m, idx = snake
     d = mujoco.MjData(m)
     sm.reset(m, d, idx)
     robot = cfg["robot"]
-    assert robot["module_length_m"] == pytest.approx(sm.MODULE_LENGTH_M)
-    j = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"j{i}") for i in (1, 2)]
-    gap = np.linalg.norm(d.xanchor[j[0]] - d.xanchor[j[1]])
-    assert gap == pytest.approx(sm.MODULE_LENGTH_M)
-    assert robot["module_mass_kg"] == pytest.approx(0.416)
     assert d.cam_xpos[idx.camera][2] == pytest.approx(robot["camera_height_m"], abs=1e-6)
     ahead = d.cam_xpos[idx.camera][0] - d.site_xpos[idx.head_site][0]
     assert ahead == pytest.approx(robot["camera_ahead_of_pan_axis_m"], abs=1e-6)

@@ -56,7 +56,8 @@
     <!-- Module 1 (head). A module's frame origin is its wheel-axle centre, one wheel radius above the floor;
          joints sit 0.06 m ahead of and behind it (module length 0.12 m). Module mass 0.416 kg each:
          body 0.376 + wheels 2 x 0.02; the head's body is 0.196 so that with the AX-12A (0.1) and the camera
-         (0.08) it is 0.416 too. -->
+         (0.08) it is 0.416 too. These are robot.module_length_m and module_mass_kg of the shipped configs;
+         sim_harness.model.build_model(robot=cfg.robot) sets the spacing and body masses from the config. -->
     <body name="m1" pos="0 0 0.025">
       <freejoint name="root"/>
       <geom name="m1_body" class="body" mass="0.196"/>

@@ -59,7 +59,7 @@ class SnakeBatch:
         self.n, self.mode, self.cfg, self.reward_params = n, mode, cfg, reward
         self.gait = cfg.gait
         self.layout = layout(cfg.observation.layout)
-        self.model = sim.build_model(timestep_s=cfg.rates.physics_step_s)
+        self.model = sim.build_model(timestep_s=cfg.rates.physics_step_s, robot=cfg.robot)
         self.models = [self.model] * n
         self.idx = sim.SnakeIndex.of(self.model)
         self.scratch = mujoco.MjData(self.model)  # resets are computed here
