@@ -221,8 +221,6 @@ class MaestroBoardCfg:
 class HarnessCfg:
     start: list[float] = _f(default=[0.0, 0.0, 0.0])  # x_m, y_m, yaw_rad of the head
     duration_s: float = _f(0.1, 36000.0)
-    render_width: int = _f(16, 4096)
-    render_height: int = _f(16, 4096)
     seed: int = _f(0, 2**31 - 1)
     faults: str = _f(default="")
     perturb: str = _f(default="")  # perturbation knobs KEY=VALUE,... (sim_harness/perturb.py); "" = nominal

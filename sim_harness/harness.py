@@ -159,8 +159,9 @@ class Harness:
         self.realtime = realtime
         camera_cls = AsyncRenderedCamera if realtime else RenderedCamera
         # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
-        self.camera = camera_cls(self.model, self.data, self.idx.camera, h.render_width, h.render_height,
-                                 self.perturb.get("camera_fps", cfg.devices.camera.fps), self.clock.now, seed=h.seed,
+        cam = cfg.devices.camera  # the twin renders at the camera's size and rate
+        self.camera = camera_cls(self.model, self.data, self.idx.camera, cam.width, cam.height,
+                                 self.perturb.get("camera_fps", cam.fps), self.clock.now, seed=h.seed,
                                  latency_s=self.perturb.get("camera_latency_s", 0.0),
                                  pose_noise_m=self.perturb.get("pose_noise_m", 0.0))
         controller = build_controller(cfg)

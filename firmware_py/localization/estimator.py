@@ -106,9 +106,12 @@ def head_pose_from_detection(marker: Marker, det_R: np.ndarray, det_t: np.ndarra
 _TRACK_FROM_LAST_S = 0.5  # a solution at most this old is a start good enough to solve from alone
 _MAX_PRIOR_SIGMAS = 5.0  # a solution this many σ from level fits the corners by tilting, not by being right
 
+DEFAULT_TUNING = EstimatorTuning()
+
+
 class LocalizationEstimator:
     def __init__(self, marker_map: MarkerMap, geometry: HeadGeometry, pan_limit_rad: float = PAN_LIMIT_RAD,
-                 tuning: EstimatorTuning = EstimatorTuning(), intrinsics: CameraIntrinsics | None = None,
+                 tuning: EstimatorTuning = DEFAULT_TUNING, intrinsics: CameraIntrinsics | None = None,
                  aim: str = "square"):
         """`tuning`: the config's localization.estimator (see EstimatorTuning). `intrinsics`: the pinhole
         (fx, fy, cx, cy) of the (undistorted) corners; `update` needs it. `aim`: "square" (the paper's pan

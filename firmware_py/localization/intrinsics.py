@@ -23,6 +23,9 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import yaml
+
+from firmware_py.yaml_file import read_yaml_file
 
 _DIST_LENGTHS = (0, 4, 5, 8, 12, 14)  # what cv2.undistort and friends accept
 
@@ -227,8 +230,6 @@ def _ros_size(path: str, data: dict, key: str) -> int:
 
 
 def _load_camera_info(path: str) -> CameraIntrinsics:
-    from firmware_py.yaml_file import read_yaml_file
-
     data = read_yaml_file(path, lambda problem: IntrinsicsError(path, None, problem), _FORMATS)
     if not isinstance(data, dict) or "camera_matrix" not in data:
         raise IntrinsicsError(path, "camera_matrix", f"missing (expected {_FORMATS})")
@@ -262,8 +263,6 @@ def _ros_model(dist: tuple[float, ...]) -> tuple[str, tuple[float, ...]]:
 
 def write_camera_info(path: str, intr: CameraIntrinsics, camera_name: str = "head_camera") -> None:
     """The ROS camera_info YAML of `intr`, atomically. R = identity and P = [K | 0]: a monocular camera."""
-    import yaml
-
     if intr.width is None or intr.height is None:
         raise ValueError("write_camera_info needs the image width and height")
     model, dist = _ros_model(intr.dist)

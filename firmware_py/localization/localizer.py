@@ -9,7 +9,7 @@ holds one object and the harness and the robot build it from the same config key
 from __future__ import annotations
 
 from .detector import TagDetector
-from .estimator import EstimatorTuning, HeadGeometry, HeadPose, LocalizationEstimator
+from .estimator import DEFAULT_TUNING, EstimatorTuning, HeadGeometry, HeadPose, LocalizationEstimator
 from .intrinsics import CameraIntrinsics, load_intrinsics
 from .marker_map import MarkerMap, load_marker_map
 from .pan_aim import search_pan_angle
@@ -21,7 +21,7 @@ EXPECTED_SLACK_PX = 48.0  # tags this far outside the predicted view are searche
 class Localizer:
     def __init__(self, intrinsics: CameraIntrinsics, marker_map: MarkerMap, geometry: HeadGeometry,
                  pan_limit_rad: float, decimate: float = 2.0, roi_tracking: bool = True, aim: str = "square",
-                 tuning: EstimatorTuning = EstimatorTuning()):
+                 tuning: EstimatorTuning = DEFAULT_TUNING):
         self.intrinsics, self.marker_map, self.roi_tracking = intrinsics, marker_map, roi_tracking
         self.detector = TagDetector(family=marker_map.tag_family, quad_decimate=decimate)
         self.estimator = LocalizationEstimator(marker_map, geometry, pan_limit_rad=pan_limit_rad, tuning=tuning,
@@ -67,7 +67,7 @@ class Localizer:
 
 def build_localizer(intrinsics_file: str, marker_map_file: str, camera_ahead_of_pan_axis_m: float,
                     camera_height_m: float, pan_limit_rad: float, decimate: float, roi_tracking: bool,
-                    aim: str = "square", tuning: EstimatorTuning = EstimatorTuning()) -> Localizer:
+                    aim: str = "square", tuning: EstimatorTuning = DEFAULT_TUNING) -> Localizer:
     geometry = HeadGeometry(camera_ahead_of_pan_axis_m, camera_height_m)
     return Localizer(load_intrinsics(intrinsics_file), load_marker_map(marker_map_file), geometry,
                      pan_limit_rad, decimate, roi_tracking, aim, tuning)

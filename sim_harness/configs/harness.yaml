@@ -81,7 +81,7 @@ startup:
   acquire_timeout_s: 15.0
 
 devices:
-  camera: {kind: harness, width: 640, height: 480, fps: 10, timeout_s: 0.5}   # MuJoCo renders head_cam
+  camera: {kind: harness, width: 640, height: 480, fps: 10, timeout_s: 0.5}   # MuJoCo renders head_cam at this size and rate
   pan: {kind: ax12, port: twin, baud: 1000000, id: 1, zero_ticks: 512, direction: 1, timeout_s: 0.2}  # the pty twin answers from a Python thread: slack for a loaded CI machine
   joints:
     kind: maestro
@@ -141,8 +141,6 @@ sim:                             # training episodes (paper section 3.1 ranges)
 harness:
   start: [0.0, 0.0, 0.0]         # head x_m, y_m, yaw_rad
   duration_s: 40.0
-  render_width: 640
-  render_height: 480
   seed: 0
   faults: ""
   maestro_board:                 # the simulated board set up as docs/devices.md asks (the twin's default: factory)
