@@ -26,7 +26,6 @@ from firmware_py.daemon.factory import build_controller, build_devices, build_lo
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.daemon.session import open_session
 from firmware_py.daemon.timing import TickPacer
-from firmware_py.devices.dynamixel import PanCalibration
 from firmware_py.devices.maestro import JointCalibration
 from firmware_py.paths import PathTracker, parse_path
 from firmware_py.telemetry import foxglove
@@ -146,7 +145,7 @@ class Harness:
         self._link_dir = tempfile.mkdtemp(prefix="snake-twins-")
         self.hil = _open_hil_proxies(cfg, hil, self._link_dir)  # device name → SerialProxy
         self.pan_twin = None if "pan" in self.hil else Ax12aTwin(
-            servo_id=cfg.devices.pan.id, calibration=PanCalibration(cfg.devices.pan.zero_ticks, cfg.devices.pan.direction),
+            servo_id=cfg.devices.pan.id, calibration=cfg.devices.pan,
             link_path=os.path.join(self._link_dir, "ax12a"))
         self.bus_twin = None if "joints" in self.hil else MaestroTwin(
             crc_enabled=cfg.devices.joints.crc, link_path=os.path.join(self._link_dir, "maestro"),
@@ -329,7 +328,7 @@ def _open_hil_proxies(cfg: Config, hil: dict[str, str], link_dir: str) -> dict:
     try:
         if "pan" in hil:
             p = cfg.devices.pan
-            watcher = Ax12aWatcher(p.id, PanCalibration(p.zero_ticks, p.direction))
+            watcher = Ax12aWatcher(p.id, p)  # devices.pan is a PanCalibration
             proxies["pan"] = SerialProxy("pan", hil["pan"], p.baud, watcher, link_path=os.path.join(link_dir, "hil-pan"))
         if "joints" in hil:
             j = cfg.devices.joints

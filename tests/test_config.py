@@ -7,7 +7,14 @@ import sys
 import pytest
 import yaml
 
-from firmware_py.config import ConfigError, load_config, load_config_dict
+from firmware_py.config import ConfigError, config_to_dict, load_config, load_config_dict
+from firmware_py.controllers.los import LosParams
+from firmware_py.devices.dynamixel import PanCalibration
+from firmware_py.devices.maestro import JointCalibration
+from firmware_py.gait import GaitParams
+from firmware_py.localization.estimator import EstimatorTuning
+from firmware_py.reward import RewardParams
+from firmware_py.schema import FieldError
 
 ROBOT_YAML = os.path.join(os.path.dirname(__file__), "..", "firmware_py", "configs", "robot.yaml")
 
@@ -48,6 +55,17 @@ def test_shipped_robot_config_loads(robot_dict):
         (lambda d: d["robot"].__setitem__("wheels", 2), "robot.wheels", "one of the keys"),
         (lambda d: d["pan"].__setitem__("id", True) if False else d["pan"].__setitem__("speed_rad_s", True),
          "pan.speed_rad_s", "expected float"),
+        # the domain dataclasses' own rules, through the same one-line message
+        (lambda d: d["devices"]["joints"]["channels"][3].__setitem__("neutral_us", 2450),
+         "devices.joints.channels[3].neutral_us", "min_us <= neutral_us <= max_us"),
+        (lambda d: d["devices"]["joints"]["channels"][2].pop("us_per_rad"), "devices.joints.channels[2].us_per_rad",
+         "missing"),  # a default in code, but the config must say
+        (lambda d: d["devices"]["pan"].pop("zero_ticks"), "devices.pan.zero_ticks", "missing"),
+        (lambda d: d["gait"].__setitem__("joint_limit_rad", 0.5), "gait.joint_limit_rad", "one of the keys"),
+        (lambda d: d["localization"]["estimator"].__setitem__("max_reproj_px", 0.0),
+         "localization.estimator.max_reproj_px", "[0.01, 100.0]"),
+        (lambda d: d["controller"]["los"].__setitem__("commit_turn_rad", 4.0), "controller.los.commit_turn_rad",
+         "[1.6, 3.1416]"),
     ],
 )
 def test_bad_values_get_one_line_naming_file_key_and_expectation(robot_dict, edit, key, expected):
@@ -86,3 +104,30 @@ def test_firmware_imports_without_sim_or_training_packages():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().endswith("ok")
+
+
+def test_sections_are_the_domain_dataclasses(robot_dict):
+    """No mirrored config classes: each section is what its module consumes, and values another section
+    owns (the joint limit, the offset limit) are copied from it, not written twice in the YAML."""
+    cfg = load(robot_dict)
+    assert type(cfg.gait) is GaitParams and type(cfg.reward) is RewardParams
+    assert type(cfg.controller.los) is LosParams and type(cfg.localization.estimator) is EstimatorTuning
+    assert isinstance(cfg.devices.pan, PanCalibration)
+    assert all(type(c) is JointCalibration for c in cfg.devices.joints.channels)
+    assert (cfg.gait.joint_limit_rad, cfg.gait.n_joints) == (cfg.robot.joint_limit_rad, cfg.robot.n_joints)
+    assert cfg.controller.los.offset_limit_rad == cfg.gait.offset_limit_rad
+    assert cfg.localization.estimator == EstimatorTuning()  # the shipped values are the code's defaults
+
+
+def test_config_to_dict_round_trips_without_the_copied_fields(robot_dict):
+    cfg = load(robot_dict)
+    data = config_to_dict(cfg)
+    assert "joint_limit_rad" not in data["gait"] and "offset_limit_rad" not in data["controller"]["los"]
+    assert load(data) == cfg
+
+
+def test_domain_objects_built_in_code_obey_the_config_ranges():
+    with pytest.raises(FieldError, match="neutral_us: expected float in"):
+        JointCalibration(channel=0, neutral_us=3000.0, max_us=2500.0)
+    with pytest.raises(FieldError, match="zero_ticks"):
+        PanCalibration(zero_ticks=2000)
