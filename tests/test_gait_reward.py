@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from firmware_py.daemon.timing import TickTimes
 from firmware_py.gait import GaitParams, gait_angles, link_yaws, mean_link_yaw
 from firmware_py.observation import OBS_SIZE, build_observation
 from firmware_py.reward import RewardParams, path_reward, reward_terms
@@ -65,8 +66,6 @@ def test_observation_layout_and_clipping():
 
 
 def test_tick_times_percentiles_in_constant_memory():
-    from firmware_py.daemon.timing import TickTimes
-
     rng = np.random.default_rng(0)
     xs = rng.gamma(2.0, 0.8, size=20000)
     tt = TickTimes()

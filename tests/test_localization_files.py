@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -148,7 +149,6 @@ def test_parse_intrinsics_arg():
     ["IMAGE", "--intrinsics", "300,300,320,240", "--tag-size", "0.1", "--family", "tagNope"],
 ])
 def test_detect_cli_bad_input_exit_2(tmp_path, capsys, argv):
-    import cv2
     image = tmp_path / "frame.png"
     cv2.imwrite(str(image), np.full((48, 64), 200, np.uint8))
     (tmp_path / "text.png").write_text("not a png")
@@ -159,7 +159,6 @@ def test_detect_cli_bad_input_exit_2(tmp_path, capsys, argv):
 
 
 def test_detect_cli_empty_image_prints_empty_list(tmp_path, capsys):
-    import cv2
     image = tmp_path / "frame.png"
     cv2.imwrite(str(image), np.full((48, 64), 200, np.uint8))
     assert detect_cli.main([str(image), "--intrinsics", "60,60,32,24", "--tag-size", "0.1", "--json"]) == 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import pathlib
+from types import SimpleNamespace as NS
 
 # MuJoCo picks its GL backend when first imported; headless machines have only EGL (Makefile sets it too).
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -191,8 +192,6 @@ def test_offset_turns(snake, offset, sign):
 
 
 def test_marker_map_objects_and_substeps(snake):
-    from types import SimpleNamespace as NS
-
     m0, _ = snake
     mm = NS(tag_size_m=0.1, markers=[NS(id=1, position_m=(2, 0, 0.13), facing_yaw_rad=np.pi),
                                      NS(id=1, position_m=(0, 2, 0.13), facing_yaw_rad=-np.pi / 2)])
