@@ -1,4 +1,5 @@
-"""Stateful head-pose estimator: the level pose from all visible markers, eqs. 4–5, marker choice, pan, sweep.
+"""Stateful head-pose estimator: the level pose from all visible markers, eqs. 4–5, and the marker choice.
+(Where the pan looks, the hand-over between boards and the acquire sweep are pan_aim.py.)
 
 Pose: the camera's x, y, z and yaw ψ (and a small roll and pitch) are solved from every corner of every
 usable marker at once (level_pose.py: the camera is level, its height known), started from the largest
@@ -8,12 +9,13 @@ Then θ_head = ψ − θ_PT (eq. 4 with θ_ac = β_m − ψ) and the head point 
 in which a tag's RMS corner error exceeds `max_reproj_px` is refused; with three or more tags the pose is
 then solved leaving each tag out in turn, and the best of those that fit is kept (one wrong tag).
 
-Marker choice (the marker the pan axis follows; every usable marker feeds the pose):
+Marker choice (the marker the pan axis follows; every usable marker feeds the pose), for aim "square"; with
+aim "marker" the pan keeps its board while it is in view and PanAim hands over between boards:
 1. Only detections whose id is in the marker map and whose decision margin is at least
    `min_decision_margin` are used; everything else is ignored. When `height_tolerance_m` is set, a
    solution whose camera height is further than that from the configured one is refused.
 2. The current marker is kept while it is used in the pose and the pan angle needed to face it squarely,
-   |wrap(θ_ac + θ_PT)|, is within `pan_limit_rad − switch_margin_rad`. Keeping it avoids the pan axis
+   |wrap(θ_ac + θ_PT)|, is within `pan_limit_rad − switch_margin_deg`. Keeping it avoids the pan axis
    jumping between markers, which would blur frames and disturb the heading estimate.
 3. Otherwise the estimator switches to the used marker within that pan range with the largest image area
    (closest / most frontal), ties broken by the smaller |θ_ac|, then the smaller id; if none is within the
@@ -239,25 +241,31 @@ class LocalizationEstimator:
         if max(abs(sol.roll_rad), abs(sol.pitch_rad)) > _MAX_PRIOR_SIGMAS * self.tilt_sigma_rad:
             return None  # only a tilted camera fits these corners: a wrong map entry or tag size, not the robot
         psi = sol.camera_yaw_rad
-        reach = self.pan.reach_rad
         # (detection, marker, θ_ac from the solved yaw, pan needed to face it squarely)
         rows = [(d, m, wrap_angle(m.beta_rad - psi)) for d, m in cands]
         rows = [(d, m, th, required_pan_rad(th, pan)) for d, m, th in rows]
-        cam = sol.camera_xyz_m
-        if self.pan.aim == "marker":  # the pan aims at a board; pan_command hands over between boards
+        chosen, follow_it = self._choose(rows, sol.camera_xyz_m)
+        self.last_solution = sol
+        return self._pose(chosen, sol, psi, pan, rows, stamp_s, follow_it)
+
+    def _choose(self, rows, cam_xyz_m) -> tuple[tuple, bool]:
+        """The row the pose is reported against, and whether the pan is to follow its board (see the module
+        docstring for aim "square"; with aim "marker" the pan keeps its board and PanAim hands over)."""
+        reach = self.pan.reach_rad
+        if self.pan.aim == "marker":
             chosen = next((r for r in rows if r[1].id == self.marker_id), None)
             if chosen is None and self.marker_id is None:  # first fix: the visible board seen most face-on
-                chosen = min(rows, key=lambda r: (round(self.pan.obliqueness(r[1], cam) / 0.17), -r[0].area_px, r[0].id))
+                chosen = min(rows, key=lambda r: (round(self.pan.obliqueness(r[1], cam_xyz_m) / 0.17),
+                                                  -r[0].area_px, r[0].id))
             if chosen is None:  # the pan's board is out of view this frame: report the pose via another tag
-                self.last_solution = sol
-                return self._pose(max(rows, key=lambda r: r[0].area_px), sol, psi, pan, rows, stamp_s, False)
-        else:  # the paper's rule: keep the image plane parallel to the marker's
-            chosen = next((r for r in rows if r[0].id == self.marker_id and abs(r[3]) <= reach), None)
-            if chosen is None:
-                pool = [r for r in rows if abs(r[3]) <= reach] or rows
-                chosen = min(pool, key=lambda r: (-r[0].area_px, abs(r[2]), r[0].id))
-        self.last_solution = sol
-        return self._pose(chosen, sol, psi, pan, rows, stamp_s, True)
+                return max(rows, key=lambda r: r[0].area_px), False
+            return chosen, True
+        # the paper's rule: keep the image plane parallel to the marker's
+        chosen = next((r for r in rows if r[0].id == self.marker_id and abs(r[3]) <= reach), None)
+        if chosen is None:
+            pool = [r for r in rows if abs(r[3]) <= reach] or rows
+            chosen = min(pool, key=lambda r: (-r[0].area_px, abs(r[2]), r[0].id))
+        return chosen, True
 
     def _pose(self, chosen, sol, psi, pan, rows, stamp_s, follow_it: bool) -> HeadPose:
         """The HeadPose of a solution, reported against `chosen` (whose board the pan follows if follow_it)."""
