@@ -75,6 +75,9 @@ class FakeJoints(JointBus):
     def get_errors(self):
         return 0
 
+    def decode_errors(self, error_bits):
+        return tuple(f"bit{i}" for i in range(16) if error_bits >> i & 1)
+
     def close(self):
         pass
 

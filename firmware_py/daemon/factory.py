@@ -7,7 +7,11 @@ from firmware_py.controllers.gait_only import PlainGait
 from firmware_py.controllers.los import LineOfSight, LosParams
 from firmware_py.controllers.onnx_policy import OnnxPolicy
 from firmware_py.controllers.policy_card import expectation_from
-from firmware_py.daemon.daemon import Devices
+from firmware_py.daemon.links import Devices
+from firmware_py.devices.camera_v4l2 import V4l2Camera
+from firmware_py.devices.dynamixel import Ax12aPanAxis, PanCalibration
+from firmware_py.devices.maestro import JointCalibration, MaestroJointBus
+from firmware_py.localization.localizer import build_localizer as build_localizer_from_files
 
 
 def policy_expectation(cfg: Config):
@@ -30,8 +34,6 @@ def build_controller(cfg: Config, kind: str | None = None, policy_file: str | No
 
 
 def build_pan(cfg: Config, port: str | None = None):
-    from firmware_py.devices.dynamixel import Ax12aPanAxis, PanCalibration
-
     p = cfg.devices.pan
     return Ax12aPanAxis(
         port or p.port, baud=p.baud, servo_id=p.id,
@@ -41,8 +43,6 @@ def build_pan(cfg: Config, port: str | None = None):
 
 
 def build_joints(cfg: Config, port: str | None = None):
-    from firmware_py.devices.maestro import JointCalibration, MaestroJointBus
-
     j = cfg.devices.joints
     cals = [JointCalibration(c.channel, c.neutral_us, c.us_per_rad, c.direction, c.min_us, c.max_us)
             for c in j.channels]
@@ -54,8 +54,6 @@ def build_camera(cfg: Config, clock):
     if c.kind == "harness":
         raise ConfigError(f"{cfg.source}: devices.camera.kind: 'harness' exists only under "
                           "`python -m sim_harness run`; use v4l2 on the robot")
-    from firmware_py.devices.camera_v4l2 import V4l2Camera
-
     device = int(c.device) if c.device.isdigit() else c.device  # an index or a /dev/video path
     return V4l2Camera(device, width=c.width, height=c.height, fps=c.fps, fourcc=c.fourcc, clock=clock)
 
@@ -71,8 +69,7 @@ def build_devices(cfg: Config, clock, camera=None, pan_port: str | None = None,
 
 
 def build_localizer(cfg: Config):
-    from firmware_py.localization.localizer import build_localizer as build
-
     loc = cfg.localization
-    return build(loc.intrinsics_file, loc.marker_map_file, cfg.robot.camera_ahead_of_pan_axis_m,
-                 cfg.robot.camera_height_m, cfg.pan.limit_rad, loc.decimate, loc.roi_tracking, cfg.pan.aim)
+    return build_localizer_from_files(loc.intrinsics_file, loc.marker_map_file,
+                                      cfg.robot.camera_ahead_of_pan_axis_m, cfg.robot.camera_height_m,
+                                      cfg.pan.limit_rad, loc.decimate, loc.roi_tracking, cfg.pan.aim)

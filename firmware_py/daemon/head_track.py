@@ -7,8 +7,11 @@ A fix is up to one camera period old (100 ms at 10 fps, 33 ms at 30 fps): at 0.2
 from __future__ import annotations
 
 import bisect
+import math
 
 import numpy as np
+
+from firmware_py.gait import mean_link_yaw
 
 
 def track_velocity(xy_m, stamp_s, prev_xy_m, prev_stamp_s, velocity_m_s, smoothing: float, max_gap_s: float):
@@ -81,3 +84,32 @@ class PanHistory:
         i = bisect.bisect_right(self._t, t_s)
         t0, t1, a0, a1 = self._t[i - 1], self._t[i], self._a[i - 1], self._a[i]
         return a0 + (a1 - a0) * (t_s - t0) / (t1 - t0) if t1 > t0 else a1
+
+
+def body_bend_rad(joint_cmd_rad: np.ndarray) -> float:
+    """θ_head − θ̄ for these joint angles: how far the head points from the body's mean heading."""
+    return -mean_link_yaw(0.0, joint_cmd_rad)
+
+
+class HeadEstimate:
+    """The newest marker fix, its position carried forward to the present (HeadTrack), and the head's yaw:
+    the body's mean heading at the fix plus the bend of the joints commanded since (a feed-forward)."""
+
+    def __init__(self):
+        self.fix = None
+        self.track = HeadTrack()
+        self.mean_yaw_at_fix = 0.0
+
+    def add_fix(self, fix, joint_cmd_rad: np.ndarray) -> None:
+        self.fix = fix
+        self.track.update(fix.x_m, fix.y_m, fix.stamp_s)
+        self.mean_yaw_at_fix = fix.yaw_rad - body_bend_rad(joint_cmd_rad)
+
+    def xy(self, t_s: float) -> np.ndarray | None:
+        return self.track.predict(t_s)
+
+    def yaw_rad(self, joint_cmd_rad: np.ndarray) -> float:
+        return self.mean_yaw_at_fix + body_bend_rad(joint_cmd_rad)
+
+    def age_s(self, t_s: float) -> float:
+        return math.inf if self.fix is None else t_s - self.fix.stamp_s

@@ -68,3 +68,22 @@ class TickPacer:
         late_ms = max(0.0, (self.now() - self.next_s) * 1e3)
         self.lateness.add(late_ms)
         return late_ms
+
+
+class OverrunWatch:
+    """Single late ticks are ridden out; a loop late on every tick for `fault_after_s` cannot keep the servo
+    stream and must stop safely (before systemd's watchdog does)."""
+
+    def __init__(self, fault_after_s: float):
+        self.fault_after_s = fault_after_s
+        self._late_since_s: float | None = None
+
+    def late_for_s(self, t_s: float, deadline_missed: bool) -> float | None:
+        """How long every tick has been late, when that has lasted fault_after_s; else None."""
+        if not deadline_missed:
+            self._late_since_s = None
+            return None
+        if self._late_since_s is None:
+            self._late_since_s = t_s
+        late_s = t_s - self._late_since_s
+        return late_s if late_s + 1e-9 >= self.fault_after_s else None

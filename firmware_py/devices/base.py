@@ -118,9 +118,25 @@ class PanAxis(abc.ABC):
     @abc.abstractmethod
     def close(self) -> None: ...
 
+    # How the axis recovers (firmware_py.devices.supervision drives these; a driver overrides the data).
+    fatal_flags: tuple[str, ...] = ()  # ServoStatusError flags that stop the robot at once
+    torque_off_flags: tuple[str, ...] = ()  # flags after which the servo has switched its own torque off
+
+    def reconnect(self) -> None:
+        """Reopen after a disconnect (open() checks and configures again). A servo that was power-cycled
+        meanwhile comes back limp, so the caller switches torque on afterwards."""
+        self.close()
+        self.open()
+
+    def restore_torque(self) -> None:
+        """Switch torque on again after an alarm shutdown (torque_off_flags) or a reconnect."""
+        self.torque(True)
+
 
 # ------------------------------------------------------------------------------------------------- joint bus
 class JointBus(abc.ABC):
+    name: str = "joint bus"  # for messages; a driver names its port
+
     @abc.abstractmethod
     def open(self) -> None: ...
 
@@ -130,7 +146,23 @@ class JointBus(abc.ABC):
 
     @abc.abstractmethod
     def get_errors(self) -> int:
-        """The controller's error register (reading it clears it on the Maestro)."""
+        """The controller's error register, in one blocking round trip (reading it clears it on the Maestro)."""
+
+    @abc.abstractmethod
+    def decode_errors(self, error_bits: int) -> tuple[str, ...]:
+        """The names of the flags set in an error register value (empty for 0)."""
 
     @abc.abstractmethod
     def close(self) -> None: ...
+
+    # The error query split in two, so a slow link's round trip never stalls the loop: request_errors()
+    # sends the query, poll_errors() on a later tick collects the reply (None = not arrived yet). A bus
+    # that cannot split it inherits these: the query is one blocking get_errors(), handed over at the poll.
+    _polled_error_bits: int | None = None
+
+    def request_errors(self) -> None:
+        self._polled_error_bits = self.get_errors()
+
+    def poll_errors(self) -> int | None:
+        bits, self._polled_error_bits = self._polled_error_bits, None
+        return bits

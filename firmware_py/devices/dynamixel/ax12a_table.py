@@ -82,6 +82,11 @@ ERROR_BITS: dict[int, str] = {
     0x20: "overload",
     0x40: "instruction",
 }
+# What the loop does about a flag: these stop the robot at once (the servo is cooking, the battery failing) ...
+FATAL_ERROR_FLAGS: tuple[str, ...] = ("overheating", "input_voltage")
+# ... and after this one the servo's alarm shutdown (the Shutdown register, default 0x24) has switched its
+# torque off: it is retried, with torque switched on again first.
+TORQUE_OFF_ERROR_FLAGS: tuple[str, ...] = ("overload",)
 ERR_INPUT_VOLTAGE, ERR_ANGLE_LIMIT, ERR_OVERHEATING, ERR_RANGE, ERR_CHECKSUM, ERR_OVERLOAD, ERR_INSTRUCTION = (
     0x01, 0x02, 0x04, 0x08, 0x10, 0x20, 0x40)
 

@@ -78,6 +78,9 @@ class WaitingPortHandler(dxl.PortHandler):
 class Ax12aPanAxis(PanAxis):
     """The camera pan axis. Angles in radians in the head frame (0 = straight ahead, + = counter-clockwise)."""
 
+    fatal_flags = ax.FATAL_ERROR_FLAGS
+    torque_off_flags = ax.TORQUE_OFF_ERROR_FLAGS
+
     def __init__(self, port: str, *, baud: int = 1_000_000, servo_id: int = 1,
                  calibration: PanCalibration | None = None,
                  min_angle_rad: float = -math.radians(140.0), max_angle_rad: float = math.radians(140.0),

@@ -123,6 +123,9 @@ class MaestroJointBus(JointBus):
     def get_errors(self) -> int:
         return mp.decode_u16_reply(self._query(mp.get_errors(), mp.REPLY_BYTES[mp.GET_ERRORS]))
 
+    def decode_errors(self, error_bits: int) -> tuple[str, ...]:
+        return mp.decode_errors(error_bits)
+
     def request_errors(self) -> None:
         """Send Get Errors without waiting: the reply is collected by poll_errors() on a later tick, so a slow
         radio round trip never stalls the loop (the daemon's link heartbeat)."""

@@ -1,4 +1,4 @@
-"""Retry with backoff for a device that failed in the loop, and the bookkeeping of faults seen.
+"""Retry with backoff for a device that failed in the loop, and what a driver error means for its health.
 
 A device is either healthy or down since some time. While down, the loop tries it again when a retry is
 due: first `backoff_min_s` after the failure, then at doubling intervals up to `backoff_max_s`, so a dead
@@ -7,9 +7,25 @@ link costs a few blocking timeouts per second at most, never one per tick. Once 
 """
 from __future__ import annotations
 
-import math
-from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+
+from ..base import DeviceDisconnected, DeviceNotFound, DeviceNotOpen, DeviceTimeout, ProtocolError
+
+# Failures the loop rides out with retries (each device has its own time limit); anything else is a fault.
+TRANSIENT = (DeviceTimeout, ProtocolError, DeviceDisconnected, DeviceNotOpen, DeviceNotFound)
+# ... and those after which the port is closed and opened again before the next try.
+NEEDS_REOPEN = (DeviceDisconnected, DeviceNotOpen, DeviceNotFound)
+_ERROR_KIND = {DeviceTimeout: "timeout", ProtocolError: "bad_reply", DeviceDisconnected: "disconnected",
+               DeviceNotOpen: "disconnected", DeviceNotFound: "not_found"}
+
+
+def error_kind(device: str, exc: Exception) -> str:
+    """The fault kind a driver error counts as, e.g. joint_bus_timeout, pan_disconnected."""
+    return f"{device}_{_ERROR_KIND.get(type(exc), type(exc).__name__)}"
+
+
+def error_text(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {exc}"
 
 
 @dataclass
@@ -60,24 +76,10 @@ class DeviceHealth:
     def expired(self, t_s: float) -> bool:
         return not self.ok and self.down_for_s(t_s) >= self.fault_after_s - 1e-9
 
-
-@dataclass
-class FaultLog:
-    """Counts of every fault condition seen (kind → occurrences), and rate-limited reporting: the first
-    occurrence of a kind and then at most one report per `report_every_s`, each with the count since."""
-
-    report_every_s: float = 1.0
-    seen: Counter = field(default_factory=Counter)
-    _last_report_s: dict = field(default_factory=dict)
-    _unreported: Counter = field(default_factory=Counter)
-
-    def note(self, kind: str, t_s: float) -> int | None:
-        """Count one; returns the number to report now (≥ 1), or None to stay quiet."""
-        self.seen[kind] += 1
-        self._unreported[kind] += 1
-        last = self._last_report_s.get(kind, -math.inf)
-        if t_s - last < self.report_every_s:
+    def give_up_reason(self, t_s: float, what: str, limit_key: str) -> str | None:
+        """The fault text once the device has been down past its limit (None before), e.g.
+        "joint bus lost for 2.01 s (limit recovery.joint_bus_fault_after_s = 2.0 s): DeviceTimeout: ..."."""
+        if not self.expired(t_s):
             return None
-        self._last_report_s[kind] = t_s
-        n, self._unreported[kind] = self._unreported[kind], 0
-        return n
+        return (f"{what} for {self.down_for_s(t_s):.2f} s (limit {limit_key} = {self.fault_after_s} s): "
+                f"{self.last_error}")

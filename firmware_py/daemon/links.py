@@ -1,0 +1,48 @@
+"""The daemon's devices, each behind its link supervisor (firmware_py.devices.supervision) built from the
+config's recovery section."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from firmware_py.config import Config
+from firmware_py.devices.base import Camera, JointBus, PanAxis
+from firmware_py.devices.frame_screen import FrameScreen
+from firmware_py.devices.supervision import DeviceHealth, JointBusSupervisor, PanSupervisor, SupervisionSink
+
+
+@dataclass
+class Devices:
+    camera: Camera
+    pan: PanAxis
+    joints: JointBus
+
+    def open_all(self) -> None:
+        self.camera.open()
+        self.pan.open()
+        self.joints.open()
+
+    def close_all(self) -> None:
+        for dev in (self.camera, self.pan, self.joints):
+            try:
+                dev.close()
+            except Exception:  # closing is best effort: we are already on the way out
+                pass
+
+
+@dataclass
+class Links:
+    frames: FrameScreen
+    pan: PanSupervisor
+    joints: JointBusSupervisor
+
+
+def supervise(cfg: Config, devices: Devices, sink: SupervisionSink) -> Links:
+    rc = cfg.recovery
+    pan_health = DeviceHealth("pan", rc.retry_backoff_min_s, rc.retry_backoff_max_s, rc.pan_fault_after_s)
+    joint_health = DeviceHealth("joints", rc.retry_backoff_min_s, rc.retry_backoff_max_s, rc.joint_bus_fault_after_s)
+    return Links(
+        frames=FrameScreen(cfg.devices.camera.fps, rc.frozen_camera_detect, sink),
+        pan=PanSupervisor(devices.pan, pan_health, sink),
+        joints=JointBusSupervisor(devices.joints, joint_health, sink, rc.joint_heartbeat_s,
+                                  cfg.devices.joints.timeout_s),
+    )

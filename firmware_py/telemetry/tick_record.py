@@ -1,0 +1,46 @@
+"""The /tick message (schema: firmware_py/telemetry/schemas.py TICK_SCHEMA), built from plain values so this
+package needs nothing from the daemon, the devices or the localiser. None = not available on this tick."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class HeadFix:
+    """The newest marker fix, as /tick reports it."""
+    marker_id: int
+    stamp_s: float
+    yaw_rad: float
+
+
+def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, detection_ids: list,
+                 fix: HeadFix | None, head_xy_m: Sequence[float] | None, pan_cmd_rad: float,
+                 pan_meas_rad: float | None, controller_kind: str, d_p_m: float | None, d_e_m: float | None,
+                 phi_o_rad: float, joint_cmd_rad: list, compute_s: float, period_s: float, deadline_miss: bool,
+                 policy_step: bool, new_fix: bool) -> dict:
+    """`policy_step`: controller.act ran on this tick; `new_fix`: a new marker fix arrived on this tick."""
+    return {
+        "t_s": t_s,
+        "tick": tick,
+        "state": state,
+        "policy_step": bool(policy_step),
+        "new_fix": bool(new_fix),
+        "frame_id": frame_id,
+        "detections": {"count": len(detection_ids), "ids": detection_ids,
+                       "used_id": None if fix is None else fix.marker_id,
+                       "fix_age_s": None if fix is None else t_s - fix.stamp_s},
+        "head_pose": _head_pose(t_s, fix, head_xy_m),
+        "pan": {"cmd_rad": pan_cmd_rad, "meas_rad": pan_meas_rad},
+        "controller": {"kind": controller_kind, "d_p_m": d_p_m, "d_e_m": d_e_m, "phi_o_rad": phi_o_rad},
+        "joints": {"cmd_rad": joint_cmd_rad},
+        "timing": {"compute_ms": compute_s * 1e3, "period_ms": period_s * 1e3, "deadline_miss": bool(deadline_miss)},
+    }
+
+
+def _head_pose(t_s: float, fix: HeadFix | None, xy_m: Sequence[float] | None) -> dict:
+    return {"valid": fix is not None,
+            "source": "none" if fix is None else ("marker" if fix.stamp_s == t_s else "predicted"),
+            "x_m": None if xy_m is None else float(xy_m[0]),
+            "y_m": None if xy_m is None else float(xy_m[1]),
+            "yaw_rad": None if fix is None else fix.yaw_rad}
