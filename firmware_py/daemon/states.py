@@ -9,7 +9,8 @@
                 for recovery.overrun_fault_after_s, SIGTERM──▶ FAULT/SAFE   (SAFE: gait stopped, joints
                                                                               straight, pan centred)
 Transient device errors (a pan timeout, a rejected joint frame) change no state: they are retried with
-backoff (firmware_py/daemon/recovery.py) and reported as /event fault_seen / device_fault / device_recovered.
+backoff by the link supervisors (firmware_py/devices/supervision/) and reported as /fault fault_seen /
+device_fault / device_recovered.
 """
 from __future__ import annotations
 
