@@ -7,7 +7,7 @@ from tests.test_daemon import make, run_for
 
 
 def test_policy_step_and_new_fix_mark_exactly_the_ticks_they_happened_on(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, _cam, _pan, _joints, rec = make(tmp_path)
     run_for(d, clock, 3.0)
     assert d.sm.state == State.FOLLOW
     steps = [t["tick"] for t in rec.ticks if t["policy_step"]]
@@ -20,7 +20,7 @@ def test_policy_step_and_new_fix_mark_exactly_the_ticks_they_happened_on(tmp_pat
 
 
 def test_no_policy_step_is_recorded_while_the_robot_searches(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, cam, _pan, _joints, rec = make(tmp_path)
     cam.blind = True  # no marker in any frame
     run_for(d, clock, 0.8)
     assert d.sm.state == State.ACQUIRE
@@ -29,7 +29,7 @@ def test_no_policy_step_is_recorded_while_the_robot_searches(tmp_path):
 
 
 def test_a_frozen_camera_reports_through_the_daemon_fault_report(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, cam, _pan, _joints, rec = make(tmp_path)
     run_for(d, clock, 1.0)
     cam.frozen = True
     run_for(d, clock, 0.5)

@@ -8,10 +8,11 @@ from tests.test_foxglove import validate
 
 
 def message(**overrides):
-    values = dict(t_s=2.0, tick=100, state="follow", frame_id=17, detection_ids=[3], fix=HeadFix(3, 1.95, 0.1),
-                  head_xy_m=(0.5, -0.2), pan_cmd_rad=0.3, pan_meas_rad=0.29, controller_kind="policy", d_p_m=0.1,
-                  d_e_m=3.9, phi_o_rad=-0.05, joint_cmd_rad=[0.0] * 8, compute_s=0.0012, period_s=0.02,
-                  deadline_miss=False, policy_step=True, new_fix=False)
+    values = {"t_s": 2.0, "tick": 100, "state": "follow", "frame_id": 17, "detection_ids": [3],
+              "fix": HeadFix(3, 1.95, 0.1), "head_xy_m": (0.5, -0.2), "pan_cmd_rad": 0.3, "pan_meas_rad": 0.29,
+              "controller_kind": "policy", "d_p_m": 0.1, "d_e_m": 3.9, "phi_o_rad": -0.05,
+              "joint_cmd_rad": [0.0] * 8, "compute_s": 0.0012, "period_s": 0.02, "deadline_miss": False,
+              "policy_step": True, "new_fix": False}
     return tick_message(**{**values, **overrides})
 
 

@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_py.config import Config
-from firmware_py.controllers.base import ControlInput, Controller, ControllerFault, ControlOutput
+from firmware_py.controllers.base import Controller, ControllerFault
 from firmware_py.daemon.fault_report import FaultReport
+from firmware_py.daemon.follow import PathFollower
 from firmware_py.daemon.head_track import HeadEstimate, PanHistory, body_bend_rad
 from firmware_py.daemon.links import Devices, supervise
 from firmware_py.daemon.startup import ready_process, self_check
@@ -24,9 +25,6 @@ from firmware_py.daemon.states import TERMINAL, State, StateMachine
 from firmware_py.daemon.summary import daemon_summary
 from firmware_py.daemon.timing import OverrunWatch, TickPacer, TickTimes
 from firmware_py.devices.base import DeviceError
-from firmware_py.gait import start_ramp
-from firmware_py.observation import build_observation, tangent_ahead
-from firmware_py.paths import PathState, PathTracker, parse_path
 from firmware_py.telemetry.tick_record import HeadFix, tick_message
 
 __all__ = ["Daemon", "Devices", "TickRecord", "body_bend_rad"]
@@ -51,7 +49,7 @@ class Daemon:
         self.gait = cfg.gait_params
         self.tick_period_s = 1.0 / cfg.rates.tick_hz
         self.ticks_per_policy = cfg.ticks_per_policy_step
-        self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m)
+        self.follower = PathFollower(cfg)
         self.sm = StateMachine(log, on_change=self._on_transition)
         self.stats = TickRecord()
         self.tick_index = 0
@@ -63,10 +61,6 @@ class Daemon:
         self.joint_cmd = np.zeros(self.gait.n_joints)
         self.pan_cmd_rad = 0.0
         self.pan_meas_rad: float | None = None
-        self.output = ControlOutput(gait_offset_rad=0.0)
-        self.path_state: PathState | None = None
-        self.follow_t0_s, self.follow_tick0 = 0.0, 0
-        self.tracker_started = False
         self.fix_stale = False  # the gait is slowed for an ageing fix (reported once per episode)
         self.stop_requested: str | None = None
         self.frame_id: int | None = None
@@ -77,6 +71,11 @@ class Daemon:
     def fix(self):
         """The newest head pose from a marker (None before the first)."""
         return self.head.fix
+
+    @property
+    def path_state(self):
+        """Where the head is along the path at the last policy step (None before the first)."""
+        return self.follower.path_state
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def open(self) -> None:
@@ -178,16 +177,17 @@ class Daemon:
     def _startup(self, t: float) -> None:
         # Hobby servos have no position feedback: command straight and give them time to get there slowly.
         self._hold_safe_pose(t)
-        if self.tracker_started:  # straightening after a reconnect: keep the camera on the marker meanwhile
+        if self.follower.started:  # straightening after a reconnect: keep the camera on the marker meanwhile
             self._point_pan_at_marker(t)
         if self.sm.time_in_state(t) >= self.cfg.startup.straighten_time_s:
-            self.sm.go(State.ACQUIRE, t, "self-check passed, body straight" if not self.tracker_started
+            self.sm.go(State.ACQUIRE, t, "self-check passed, body straight" if not self.follower.started
                        else "body straight again")
 
     def _acquire(self, t: float) -> None:
         self.joint_cmd = np.zeros(self.gait.n_joints)
         if self.fix_age_s(t) <= self.cfg.localization.fix_slow_after_s:
-            self._start_follow(t)
+            self.follower.start(t, self.tick_index, np.array([self.fix.x_m, self.fix.y_m]), self.controller)
+            self.sm.go(State.FOLLOW, t, f"marker {self.fix.marker_id} in view")
             self._follow(t)  # the first policy step happens on this tick
             return
         if self.sm.time_in_state(t) > self.cfg.startup.acquire_timeout_s:
@@ -199,14 +199,13 @@ class Daemon:
     def _follow(self, t: float) -> None:
         if not self._fix_fresh_enough(t):
             return
-        if (self.tick_index - self.follow_tick0) % self.ticks_per_policy == 0:
+        if self.follower.policy_due(self.tick_index):
             self._policy_step(t)
             if self.sm.state != State.FOLLOW:
                 return
         loc = self.cfg.localization
         scale = 1.0 if self.fix_age_s(t) <= loc.fix_slow_after_s else loc.slow_amplitude_scale
-        ramp = start_ramp(self.gait, t - self.follow_t0_s)
-        self.joint_cmd = self.output.joint_command(self.gait, t - self.follow_t0_s, scale * ramp)
+        self.joint_cmd = self.follower.joint_command(t, scale)
         self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
 
     def _recover(self, t: float) -> None:
@@ -228,14 +227,6 @@ class Daemon:
         self.pan_cmd_rad = 0.0
 
     # ------------------------------------------------------------------------------------------ following
-    def _start_follow(self, t: float) -> None:
-        if not self.tracker_started:  # the task starts where the robot first knows where it is
-            self.tracker.reset(np.array([self.fix.x_m, self.fix.y_m]))
-            self.tracker_started = True
-        self.controller.reset()
-        self.follow_t0_s, self.follow_tick0 = t, self.tick_index
-        self.sm.go(State.FOLLOW, t, f"marker {self.fix.marker_id} in view")
-
     def _fix_fresh_enough(self, t: float) -> bool:
         """The loss-of-fix rules: an ageing fix slows the gait; a lost one stops it and searches (ACQUIRE)."""
         loc, age = self.cfg.localization, self.fix_age_s(t)
@@ -256,20 +247,14 @@ class Daemon:
 
     def _policy_step(self, t: float) -> None:
         self.stats.policy_steps += 1
-        xy = self.head_xy(t)
-        self.path_state = ps = self.tracker.update(xy)
-        if self.tracker.reached(xy, ps, self.cfg.task.goal_tolerance_m):
+        if self.follower.goal_reached(self.head_xy(t)):
             self.joint_cmd = np.zeros(self.gait.n_joints)
-            self.sm.go(State.GOAL, t, f"target reached (d_e = {ps.d_e_m:.3f} m)")
+            self.sm.go(State.GOAL, t, f"target reached (d_e = {self.path_state.d_e_m:.3f} m)")
             self.exit_code = 0
             return
-        head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
-        obs = build_observation(ps.d_p_m, ps.d_e_m, self.joint_cmd, self.cfg.observation.d_e_clip_m,
-                                self.controller.obs_layout, head_yaw, ps.tangent_yaw_rad,
-                                tangent_ahead(self.tracker.path, ps.s_m))
-        inp = ControlInput(t - self.follow_t0_s, obs, ps, head_yaw, self.joint_cmd.copy())
         self.policy_step_ran = True
-        self.output = self.controller.act(inp).check_finite()
+        head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
+        self.follower.act(t, self.controller, head_yaw, self.joint_cmd)
 
     def _point_pan_at_marker(self, t: float) -> None:
         if self.fix is not None:
@@ -334,7 +319,7 @@ class Daemon:
             fix=None if fix is None else HeadFix(fix.marker_id, fix.stamp_s, fix.yaw_rad),
             head_xy_m=self.head_xy(t), pan_cmd_rad=self.pan_cmd_rad, pan_meas_rad=self.pan_meas_rad,
             controller_kind=self.controller.name, d_p_m=None if ps is None else ps.d_p_m,
-            d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=self.output.gait_offset_rad,
+            d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=self.follower.output.gait_offset_rad,
             joint_cmd_rad=self.joint_cmd.tolist(), compute_s=compute_s, period_s=self.tick_period_s,
             deadline_miss=miss, policy_step=self.policy_step_ran, new_fix=self.new_fix))
 
