@@ -58,7 +58,7 @@ clean:
 	rm -rf build .pytest_cache
 
 bench: install
-	$(PY) -m sim_harness.bench --out build/bench.json
+	$(PY) -m policies.bench --out build/bench.json
 
 logs: install  ## copy new runs from the robot (ROBOT=user@host[:/dir]) or a local folder into logs/
 	@test -n "$(ROBOT)" || { echo "usage: make logs ROBOT=user@host[:/dir] | ROBOT=/local/dir [LOGS=logs]" >&2; exit 2; }

@@ -31,7 +31,7 @@ from firmware_py.devices.maestro import JointCalibration
 from firmware_py.paths import PathTracker, parse_path
 from firmware_py.telemetry import foxglove
 from sim_harness import model as sim
-from sim_harness.camera_twin import AsyncRenderedCamera, RenderedCamera
+from sim_harness.twins.camera import AsyncRenderedCamera, RenderedCamera
 from sim_harness.faults import FaultScheduler, parse_faults
 from sim_harness.perturb import (
     PHYSICS_KNOBS,

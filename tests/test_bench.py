@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from sim_harness import bench
+from policies import bench
 
 pytestmark = pytest.mark.render
 

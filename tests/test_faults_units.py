@@ -194,7 +194,7 @@ def camera():
     import yaml
 
     from sim_harness import model as sim
-    from sim_harness.camera_twin import RenderedCamera
+    from sim_harness.twins.camera import RenderedCamera
 
     with open(REPO / "firmware_py/configs/markers_arena.yaml") as fh:
         m = sim.build_model(yaml.safe_load(fh))

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from sim_harness.localization_bench import record_run, replay
+from sim_harness.localization_vs_baseline import record_run, replay
 
 pytestmark = pytest.mark.render
 

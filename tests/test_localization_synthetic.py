@@ -145,7 +145,7 @@ def test_image_size_must_match_intrinsics():
 
 
 def test_bench_smoke():
-    from firmware_py.localization.bench import bench_detection
+    from firmware_py.localization.detection_timing import bench_detection
 
     figures = bench_detection(n_frames=4, repeats=1)
     assert set(figures) >= {"detect_full_p50_ms", "detect_roi_p50_ms"}

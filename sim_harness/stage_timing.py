@@ -1,44 +1,39 @@
-"""`make bench`: every stage of the loop, the simulator and training, each against its baseline in this process.
+"""Timing of every stage of the loop and of the simulator, each against its baseline in this process
+(the sections of `make bench`, whose driver, with the training figure and the targets, is policies/bench.py).
 
-Writes build/bench.json (one flat object, names with units) and prints a table, then the targets with their
-verdicts (exit 1 if one is missed). Sections:
 - harness run: the unchanged daemon in the lock-step harness on the paper's circle (LOS, 60 s simulated,
   3000 ticks); a whole tick's compute (frame to bytes sent), p50/p99/max, against the 20 ms budget;
-- localisation: the run's frames replayed (sim_harness.localization_bench): ours per frame against
+- localisation: the run's frames replayed (sim_harness.localization_vs_baseline): ours per frame against
   pupil-apriltags with its defaults on the full frame, timed frame by frame in the same process, with the
   corner and pose agreement;
 - localisation on noisy synthetic frames (σ = 2 grey levels, where a full-frame threshold is slow);
 - policy inference (onnxruntime, our session against a default one) and the rest of the tick: the gait,
   the servo frame's encoding, and send_angles (encoding + write into the Maestro twin);
 - simulator: environment steps/s against raw mj_step of the same motion, interleaved repeats;
-- training: PPO steps/s of a short real training run, against the two cores' worth of environment steps.
+- the batched training env against raw mujoco.rollout, nominal and domain-randomised.
 """
 from __future__ import annotations
 
-import argparse
-import math
 import os
-import sys
-import tempfile
 import time
 
+import gymnasium as gym
+import mujoco
 import numpy as np
+import onnxruntime as ort
 
-from firmware_py import strict_json
+from firmware_py.config import load_config
+from firmware_py.controllers.base import ControlOutput
+from firmware_py.controllers.onnx_policy import OnnxPolicy
+from firmware_py.daemon.factory import build_joints
+from firmware_py.localization.detection_timing import bench_detection
+from firmware_py.observation import LAYOUTS
+from sim_harness import model as sim
+from sim_harness.envs.vector_env import BatchedSnakeEnv
+from sim_harness.localization_vs_baseline import record_run, replay
+from sim_harness.twins import MaestroTwin
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# targets: (figure, comparison, bound, what the issue asks)
-TARGETS = [
-    ("loc_ours_p50_ms", "<=", 1.5, "localisation p50 at 640×480, one core"),
-    ("loc_corner_diff_max_px", "<=", 0.5, "corners agree with the full-frame result"),
-    ("tick_p99_ms", "<=", 5.0, "a whole tick's compute, p99"),
-    ("tick_count", ">=", 2000, "ticks in the harness run"),
-    ("sim_env_vs_raw_ratio", ">=", 0.8, "environment steps against raw mj_step"),
-    ("hil_proxy_added_p99_ms", "<=", 0.5, "what the HIL proxy adds to an AX-12A transaction, p99"),
-    ("batched_env_vs_raw_ratio", ">=", 0.85, "batched env steps against raw mujoco.rollout of the same controls"),
-    ("train_1M_steps_min", "<=", 5.0, "1 M hierarchical PPO steps on the batched env (≥ 3,300 steps/s)"),
-    ("randomised_vs_nominal_env_speed", ">=", 0.8, "domain randomisation keeps the env within 20 % of nominal"),
-]
 
 
 def _pcts(xs_ms, prefix: str) -> dict:
@@ -48,8 +43,6 @@ def _pcts(xs_ms, prefix: str) -> dict:
 
 
 def bench_harness_and_localisation(duration_s: float = 60.0) -> dict:
-    from sim_harness.localization_bench import record_run, replay
-
     run, calls = record_run(duration_s)
     ct = run.daemon.stats.compute
     budget_ms = 1e3 / run.cfg.rates.tick_hz
@@ -61,8 +54,6 @@ def bench_harness_and_localisation(duration_s: float = 60.0) -> dict:
 
 
 def bench_synthetic_detection() -> dict:
-    from firmware_py.localization.bench import bench_detection
-
     out = {f"synthetic_{k}": v for k, v in bench_detection().items()}
     out["synthetic_detect_roi_vs_full_speedup"] = out["synthetic_detect_full_p50_ms"] / out["synthetic_detect_roi_p50_ms"]
     return out
@@ -70,11 +61,6 @@ def bench_synthetic_detection() -> dict:
 
 def bench_policy(n: int = 3000) -> dict:
     """onnxruntime inference of the shipped policy: our session (one thread) against the default session."""
-    import onnxruntime as ort
-
-    from firmware_py.controllers.onnx_policy import OnnxPolicy
-    from firmware_py.observation import LAYOUTS
-
     path = os.path.join(HERE, "..", "policies", "hierarchical.onnx")
     ours = OnnxPolicy(path)
     default = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
@@ -97,11 +83,6 @@ def bench_tick_rest(n: int = 3000) -> dict:
     """The rest of a tick: the gait for this instant, the Set Multiple Targets frame alone (pulses, encoding),
     and the real Maestro driver's send_angles as the loop calls it (the same encoding, then the write into
     the wire-level twin): joint_send includes servo_frame_encode."""
-    from firmware_py.config import load_config
-    from firmware_py.controllers.base import ControlOutput
-    from firmware_py.daemon.factory import build_joints
-    from sim_harness.twins import MaestroTwin
-
     cfg = load_config(os.path.join(HERE, "configs", "harness.yaml"))
     out_cmd = ControlOutput(gait_offset_rad=0.1)
     gait, encode, send = [], [], []
@@ -127,12 +108,6 @@ def bench_tick_rest(n: int = 3000) -> dict:
 def bench_simulator(seconds_sim: float = 30.0, repeats: int = 3) -> dict:
     """Environment steps against raw mj_step over the same simulated motion (the joint commands of every
     tick replayed), interleaved `repeats` times; the median ratio is reported (single runs vary ±10 % here)."""
-    import gymnasium as gym
-    import mujoco
-
-    import sim_harness  # noqa: F401  (registers the environments)
-    from sim_harness import model as sim
-
     env = gym.make("SnakeHierarchical-v0").unwrapped
     steps = int(seconds_sim / env.cfg.rates.policy_period_s)
     model = sim.build_model(timestep_s=env.cfg.rates.physics_step_s)
@@ -168,8 +143,6 @@ def bench_batched_env(steps: int = 400, repeats: int = 3, n: int = 16) -> dict:
     """BatchedSnakeEnv (n snakes, the machine's cores as rollout threads) against raw mujoco.rollout of the
     same controls from the same states, on the same thread pool, interleaved `repeats` times (median ratio).
     The env's rollout call itself is part of its time: the ratio is what everything else costs."""
-    from sim_harness.envs.vector_env import BatchedSnakeEnv
-
     env = BatchedSnakeEnv(n, "hierarchical")
     b = env.batch
     actions = np.random.default_rng(0).uniform(-0.4, 0.4, size=(steps, n, 1))
@@ -201,8 +174,6 @@ def bench_batched_env(steps: int = 400, repeats: int = 3, n: int = 16) -> dict:
 def bench_randomised_env(steps: int = 300, repeats: int = 3, n: int = 16) -> dict:
     """The batched env with domain randomisation (per-snake physics, zero errors, the modelled camera estimate)
     against the same env without, interleaved in one process (issue 15: training speed within ±20 %)."""
-    from sim_harness.envs.vector_env import BatchedSnakeEnv
-
     envs = {"nominal": BatchedSnakeEnv(n, "hierarchical"), "randomised": BatchedSnakeEnv(n, "hierarchical",
                                                                                          randomize=True)}
     actions = np.random.default_rng(0).uniform(-0.4, 0.4, size=(steps, n, 1))
@@ -218,75 +189,3 @@ def bench_randomised_env(steps: int = 300, repeats: int = 3, n: int = 16) -> dic
         env.close()
     nominal, randomised = float(np.median(times["nominal"])), float(np.median(times["randomised"]))
     return {"randomised_env_steps_per_s": steps * n / randomised, "randomised_vs_nominal_env_speed": nominal / randomised}
-
-
-def bench_training(timesteps: int = 32_768, env_steps_per_s: float | None = None) -> dict:
-    """A short real PPO run (policies/train.py as shipped: the batched env of 16 snakes on all cores), against
-    what the raw physics of the same batch gives (`raw_rollout_steps_per_s`)."""
-    from policies.train import main as train
-
-    with tempfile.TemporaryDirectory() as tmp:
-        summary = train(["--timesteps", str(timesteps), "--out", tmp, "--no-export", "--checkpoint-every",
-                         str(10 * timesteps)])
-    sps = float(summary["steps_per_s"])
-    out = {"train_steps_per_s": sps, "train_1M_steps_min": 1e6 / sps / 60.0}
-    if env_steps_per_s:
-        out["train_vs_raw_rollout"] = sps / env_steps_per_s
-    return out
-
-
-def _bench_hil_proxy(n: int) -> dict:
-    from sim_harness.hil.bench_proxy import bench_proxy
-
-    return bench_proxy(n)
-
-
-def check_targets(figures: dict) -> list[tuple[str, str, float, float, bool, str]]:
-    rows = []
-    for key, op, bound, what in TARGETS:
-        v = figures.get(key, math.nan)
-        ok = (v <= bound) if op == "<=" else (v >= bound)
-        rows.append((key, op, bound, v, bool(ok), what))
-    return rows
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim_harness.bench", description=__doc__.split("\n")[0])
-    parser.add_argument("--out", default="build/bench.json")
-    parser.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, not figures to report)")
-    args = parser.parse_args(argv)
-    quick = args.quick
-    figures: dict = {}
-    sections = [
-        ("harness run + localisation replay", lambda: bench_harness_and_localisation(8.0 if quick else 60.0)),
-        ("localisation, noisy synthetic frames", bench_synthetic_detection),
-        ("policy inference", lambda: bench_policy(300 if quick else 3000)),
-        ("gait, servo frame, write", lambda: bench_tick_rest(300 if quick else 3000)),
-        ("HIL proxy", lambda: _bench_hil_proxy(300 if quick else 2000)),
-        ("simulator", lambda: bench_simulator(5.0 if quick else 30.0, 1 if quick else 3)),
-        ("batched env", lambda: bench_batched_env(40 if quick else 400, 1 if quick else 3)),
-        ("batched env, randomised", lambda: bench_randomised_env(30 if quick else 300, 1 if quick else 3)),
-        ("training", lambda: bench_training(4096 if quick else 32_768, figures.get("raw_rollout_steps_per_s"))),
-    ]
-    for name, fn in sections:
-        print(f"[bench] {name} …", file=sys.stderr, flush=True)
-        t0 = time.perf_counter()
-        figures.update(fn())
-        print(f"[bench] {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-    targets = check_targets(figures)
-    figures["targets_met"] = all(r[4] for r in targets)
-    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
-    with open(args.out, "w") as fh:
-        strict_json.dump(figures, fh, indent=2, sort_keys=True)
-    width = max(map(len, figures))
-    for k, v in figures.items():
-        print(f"  {k:<{width}}  {v:12.4f}" if isinstance(v, float) else f"  {k:<{width}}  {v!s:>12}")
-    print("\ntargets:")
-    for key, op, bound, v, ok, what in targets:
-        print(f"  {'met    ' if ok else 'NOT MET'}  {key} = {v:.3f} (target {op} {bound}): {what}")
-    print(f"written {args.out}")
-    return 0 if figures["targets_met"] or quick else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

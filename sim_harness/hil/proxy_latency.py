@@ -13,12 +13,13 @@ import time
 
 import numpy as np
 
+from firmware_py.devices.dynamixel import Ax12aPanAxis
+from sim_harness.hil.proxy import Ax12aWatcher, SerialProxy
+from sim_harness.twins import Ax12aTwin
 
-def bench_proxy(n: int = 2000) -> dict:
-    from firmware_py.devices.dynamixel import Ax12aPanAxis
-    from sim_harness.hil import Ax12aWatcher, SerialProxy
-    from sim_harness.twins import Ax12aTwin
 
+def proxy_latency(n: int = 2000) -> dict:
+    """Direct and proxied read_angle round trips (ms percentiles), the proxy's share and its forwarding time."""
     direct_ms, proxied_ms = [], []
     with tempfile.TemporaryDirectory() as tmp, Ax12aTwin() as direct_twin, Ax12aTwin() as behind_twin:
         proxy = SerialProxy("pan", behind_twin.port_path, 1_000_000, Ax12aWatcher(1, direct_twin.calibration),
@@ -47,5 +48,5 @@ def bench_proxy(n: int = 2000) -> dict:
 
 
 if __name__ == "__main__":
-    for k, v in bench_proxy().items():
+    for k, v in proxy_latency().items():
         print(f"  {k:<28} {v:8.4f}")

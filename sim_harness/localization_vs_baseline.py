@@ -23,10 +23,12 @@ import cv2
 import numpy as np
 import pupil_apriltags
 
+from firmware_py.config import load_config
 from firmware_py.daemon.factory import build_localizer
 from firmware_py.devices.base import Frame
 from firmware_py.localization.detector import free_detector
 from firmware_py.localization.geometry import wrap_angle
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 
 @dataclass
@@ -69,9 +71,6 @@ def record_run(duration_s: float = 60.0, controller: str = "los", path: str = "c
                start=(-0.25, 2.0, math.pi), **overrides):
     """Run the harness (lock-step, nothing written) with the localiser's calls recorded.
     Returns (HarnessRun, LocalizerCalls)."""
-    from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
-    from firmware_py.config import load_config
-
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, path=path, start=list(start),
                          duration=duration_s, target_distance=1e5, **overrides)
     log = LocalizerCalls()
