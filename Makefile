@@ -48,8 +48,11 @@ hil: install
 	@test -n "$(PAN)$(JOINTS)" || { echo "usage: make hil PAN=/dev/ttyUSB0 [JOINTS=/dev/ttyACM0] [HIL_ARGS='--path ... --duration S']" >&2; exit 2; }
 	$(PY) -m sim_harness run --hil "$(HIL_SPEC)" $(HIL_ARGS) --out $(RUN_ROOT)
 
+# make lint: ruff (its version and rule set pinned in pyproject.toml) and the import contracts (lint-imports:
+# the layers policies → sim_harness → firmware_py, calibration → firmware_py; [tool.importlinter]).
 lint: install
-	$(PY) -m ruff check firmware_py sim_harness policies calibration tests
+	$(PY) -m ruff check firmware_py sim_harness policies calibration tests tools
+	$(VENV)/bin/lint-imports
 
 install-service:
 	bash systemd/install.sh "$(DESTDIR)" "$(PREFIX)"

@@ -6,32 +6,34 @@ Exit codes of `run`: 0 goal reached or stopped on request, 1 fault (safe state r
 """
 from __future__ import annotations
 
+import math
 import sys
 
+from firmware_py import strict_json
 from firmware_py.cli_args import OneLineParser, bad_input, positive_float
 from firmware_py.config import ConfigError, load_config
+from firmware_py.controllers.onnx_policy import PolicyLoadError
+from firmware_py.daemon.clock import MonotonicClock
+from firmware_py.daemon.daemon import Daemon
+from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
+from firmware_py.daemon.session import open_session
+from firmware_py.daemon.signals import install_stop_handlers
+from firmware_py.devices.base import DeviceError
+from firmware_py.localization.detect_cli import main as detect_main
+from firmware_py.localization.intrinsics import IntrinsicsError
+from firmware_py.localization.marker_map import MarkerMapError
+from firmware_py.preflight import ExerciseSettings, as_json, format_table, run_preflight
+from firmware_py.sdnotify import Notifier
 
 _bad_input = bad_input  # the name sim_harness and older callers use
 
 
 def _input_errors():
     """The exception types that mean 'the user gave us something unusable' (exit 2, one line)."""
-    from firmware_py.controllers.onnx_policy import PolicyLoadError
-    from firmware_py.localization.intrinsics import IntrinsicsError
-    from firmware_py.localization.marker_map import MarkerMapError
-
     return (ConfigError, PolicyLoadError, IntrinsicsError, MarkerMapError)
 
 
 def cmd_run(args) -> int:
-    from firmware_py.daemon.clock import MonotonicClock
-    from firmware_py.daemon.daemon import Daemon
-    from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
-    from firmware_py.daemon.session import open_session
-    from firmware_py.daemon.signals import install_stop_handlers
-    from firmware_py.devices.base import DeviceError
-    from firmware_py.sdnotify import Notifier
-
     try:
         cfg = load_config(args.config)
         controller = build_controller(cfg)
@@ -69,12 +71,6 @@ def cmd_run(args) -> int:
 def cmd_check(args) -> int:
     """The pre-flight (firmware_py/preflight.py): every file and device `run` would use; exit 1 on a failed
     check, 2 when the config itself cannot be read."""
-    from firmware_py import strict_json
-    import math
-
-    from firmware_py.daemon.clock import MonotonicClock
-    from firmware_py.preflight import ExerciseSettings, as_json, format_table, run_preflight
-
     try:
         cfg = load_config(args.config)
     except ConfigError as exc:
@@ -104,8 +100,6 @@ def main(argv=None) -> int:
     detect.set_defaults(func=None)
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["detect"]:
-        from firmware_py.localization.detect_cli import main as detect_main
-
         return detect_main(argv[1:])
     args = parser.parse_args(argv)
     return args.func(args)

@@ -20,6 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_py.config import Config
+from firmware_py.daemon.factory import build_camera, build_controller, build_joints, build_pan
+from firmware_py.devices.maestro import protocol as mp
+from firmware_py.localization.intrinsics import load_intrinsics
+from firmware_py.localization.marker_map import load_marker_map
+from firmware_py.observation import LAYOUTS
 
 PAN_EXERCISE_RAD = math.radians(30.0)
 PAN_EXERCISE_SPEED_RAD_S = 1.0  # slowly: 60° takes about a second
@@ -53,15 +58,12 @@ def _row(name: str, fn) -> CheckRow:
     """Run one check; any exception is its failure (a pre-flight reports every failure, whatever its type)."""
     try:
         return fn()
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 (any failure is this check's row, never the end of the report)
         return CheckRow(name, False, f"{type(exc).__name__}: {exc}")
 
 
 # ------------------------------------------------------------------------------------------- the files
 def check_controller(cfg: Config) -> CheckRow:
-    from firmware_py.daemon.factory import build_controller
-    from firmware_py.observation import LAYOUTS
-
     controller = build_controller(cfg)  # a policy is checked against its card and the config here
     card = getattr(controller, "card", None)
     if card is None:
@@ -76,8 +78,6 @@ def check_controller(cfg: Config) -> CheckRow:
 
 
 def check_intrinsics(cfg: Config) -> CheckRow:
-    from firmware_py.localization.intrinsics import load_intrinsics
-
     path = cfg.localization.intrinsics_file
     intr = load_intrinsics(path)
     cam = cfg.devices.camera
@@ -89,8 +89,6 @@ def check_intrinsics(cfg: Config) -> CheckRow:
 
 
 def check_marker_map(cfg: Config) -> CheckRow:
-    from firmware_py.localization.marker_map import load_marker_map
-
     path = cfg.localization.marker_map_file
     markers = load_marker_map(path)
     if len(markers) == 0:
@@ -108,13 +106,11 @@ def _opened(make, probe):
     finally:
         try:
             dev.close()
-        except Exception:
+        except Exception:  # noqa: BLE001, S110 (a failing close must not hide the probe's own result)
             pass
 
 
 def check_camera(cfg: Config, clock) -> CheckRow:
-    from firmware_py.daemon.factory import build_camera
-
     def probe(cam):
         frame = cam.read_latest(timeout_s=2.0)
         if frame is None:
@@ -126,8 +122,6 @@ def check_camera(cfg: Config, clock) -> CheckRow:
 
 
 def check_pan(cfg: Config, exercise: ExerciseSettings | None = None) -> CheckRow:
-    from firmware_py.daemon.factory import build_pan
-
     def probe(pan):
         status = pan.read_status()
         torque_limit, max_torque = pan.read_register("torque_limit"), pan.read_register("max_torque")
@@ -175,9 +169,6 @@ def _exercise_pan(pan, ex: ExerciseSettings, figures: dict) -> tuple[bool, str]:
 
 
 def check_joints(cfg: Config, exercise: ExerciseSettings | None = None) -> CheckRow:
-    from firmware_py.daemon.factory import build_joints
-    from firmware_py.devices.maestro import protocol as mp
-
     def probe(bus):
         errors = bus.get_errors()
         pulses = [bus.read_pulse_us(i) for i in range(bus.n_joints)]

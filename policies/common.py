@@ -11,12 +11,13 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
-
 import yaml
 
 from firmware_py.config import Config, ConfigError, config_to_dict, load_config, load_config_dict
+from policies.vec_env import SB3BatchedEnv
 from sim_harness.envs.snake_env import DEFAULT_CONFIG, SnakeEnv
 from sim_harness.envs.tasks import Task, sample_task
+from sim_harness.envs.vector_env import BatchedSnakeEnv
 
 POLICIES_DIR = os.path.dirname(os.path.abspath(__file__))
 REPO_DIR = os.path.dirname(POLICIES_DIR)
@@ -137,9 +138,6 @@ def make_env(method: str, cfg: Config | None = None, seed: int = 0, scaled: bool
 def make_batched_env(method: str, cfg: Config | None = None, n_envs: int = 16, nthread: int | None = None):
     """The training default: N snakes on mujoco.rollout (BatchedSnakeEnv) as an SB3 VecEnv in [−1, 1];
     every episode's perturbations drawn from sim.randomization when it is enabled."""
-    from policies.vec_env import SB3BatchedEnv
-    from sim_harness.envs.vector_env import BatchedSnakeEnv
-
     m = METHODS[method]
     cfg = cfg or load_harness_config()
     env = BatchedSnakeEnv(n_envs, m.mode, cfg, head_penalty=m.head_penalty, nthread=nthread,

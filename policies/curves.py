@@ -30,6 +30,7 @@ from policies.cli_checks import (
     read_json,
 )
 from policies.common import REPORTS_DIR, RUNS_DIR
+from policies.evaluate import COLOURS, LABELS
 
 WINDOW = 20_000
 SMOOTH = 3  # windows in the trailing mean that decides "reached 90 %"
@@ -153,12 +154,10 @@ def main(argv=None) -> dict:
 
 def plot(rows, png: str) -> None:
     """Figure 2: per method the mean over seeds of the curve, the band between the seeds' min and max."""
-    import matplotlib
+    import matplotlib  # heavy, optional (sim extra): only the plot needs it, and Agg must be chosen first
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from policies.evaluate import COLOURS, LABELS
 
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     for i, method in enumerate(dict.fromkeys(r[0] for r in rows)):

@@ -36,20 +36,20 @@ def targets(learning: dict, evaluation: dict, bench: dict | None = None) -> list
     h, e = learning.get("hierarchical"), learning.get("end_to_end")
     if bench and bench.get("train_1M_steps_min"):
         out.append(("1 M hierarchical training steps take at most 5 min (batched env)",
-                    f"{bench['train_1M_steps_min']:.1f} min per 1 M ({bench['train_steps_per_s']:.0f} steps/s, "
-                    f"make bench); the sweep's trials: {_fmt(h.get('steps_per_s') if h else None, 0)} steps/s each, "
-                    "two at a time on the two cores", bench["train_1M_steps_min"] <= TARGET_WALL_1M_S / 60))
+                    (f"{bench['train_1M_steps_min']:.1f} min per 1 M ({bench['train_steps_per_s']:.0f} steps/s, "
+                     f"make bench); the sweep's trials: {_fmt(h.get('steps_per_s') if h else None, 0)} steps/s "
+                     "each, two at a time on the two cores"), bench["train_1M_steps_min"] <= TARGET_WALL_1M_S / 60))
     elif h and h.get("wall_1M_s"):
         out.append(("1 M hierarchical training steps take at most 5 min (batched env)",
-                    f"{h['wall_1M_s'] / 60:.1f} min per 1 M ({_fmt(h.get('steps_per_s'), 0)} steps/s, mean of "
-                    f"{len(h.get('seeds', []))} seeds; 2 cores shared by the seeds' trials)",
+                    (f"{h['wall_1M_s'] / 60:.1f} min per 1 M ({_fmt(h.get('steps_per_s'), 0)} steps/s, mean of "
+                     f"{len(h.get('seeds', []))} seeds; 2 cores shared by the seeds' trials)"),
                     h["wall_1M_s"] <= TARGET_WALL_1M_S))
     if h and e:
         ratio = e["final_return"] / h["final_return"] if h["final_return"] else None
         out.append(("under the shipped reward, end-to-end's final return is below a third of the hierarchical one",
-                    f"{e['final_return']:.1f} ± {e.get('final_return_std', 0):.1f} vs {h['final_return']:.1f} ± "
-                    f"{h.get('final_return_std', 0):.1f} (ratio {_fmt(ratio, 2)}; seeds {e.get('seeds')} / "
-                    f"{h.get('seeds')})", ratio is not None and ratio < 1 / 3))
+                    (f"{e['final_return']:.1f} ± {e.get('final_return_std', 0):.1f} vs {h['final_return']:.1f} ± "
+                     f"{h.get('final_return_std', 0):.1f} (ratio {_fmt(ratio, 2)}; seeds {e.get('seeds')} / "
+                     f"{h.get('seeds')})"), ratio is not None and ratio < 1 / 3))
     summ = {s["controller"]: s for s in (evaluation or {}).get("summary", [])}
     hs, ls = summ.get("hierarchical"), summ.get("los")
     if hs:
@@ -104,8 +104,8 @@ def render(learning: dict, evaluation: dict, tables_md: str | None, bench: dict 
     for name, measured, ok in targets(learning, evaluation or {}, bench):
         lines.append(f"| {name} | {measured} | {'–' if ok is None else ('yes' if ok else '**no**')} |")
     lines += ["", "## Training", "", "![learning curves](learning_curves.png)", "",
-              "| method | seeds | timesteps | final return (mean ± sd over seeds) | min … max | steps to 90 % of it | "
-              "training steps/s | wall time per run |", "|---|---|---|---|---|---|---|---|"]
+              ("| method | seeds | timesteps | final return (mean ± sd over seeds) | min … max | steps to 90 % of it | "
+               "training steps/s | wall time per run |"), "|---|---|---|---|---|---|---|---|"]
     for method, s in learning.items():
         wall = f"{s['wall_s'] / 60:.1f} min" if s.get("wall_s") else "–"
         lines.append(f"| {LABELS.get(method, method)} | {len(s.get('seeds', [])) or 1} | {s['timesteps']} | "

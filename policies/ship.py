@@ -64,8 +64,8 @@ def ship(method: str, best: dict, out_name: str) -> str:
 
 def markdown(report: dict) -> str:
     lines = ["# Every seed on the suite (policies.ship)", "",
-             "| method | seed | converged | hard starts | reached | cross-track line / sine / circle (m) | "
-             "convergence median (s) | speed (m/s) | shipped |", "|---|---|---|---|---|---|---|---|---|"]
+             ("| method | seed | converged | hard starts | reached | cross-track line / sine / circle (m) | "
+              "convergence median (s) | speed (m/s) | shipped |"), "|---|---|---|---|---|---|---|---|---|"]
     for method, entry in report.items():
         for s in entry["seeds"]:
             lines.append(f"| {method} | {s['seed']} | {s['converged_frac']:.0%} | {s['converged_frac_hard']:.0%} | "

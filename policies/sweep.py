@@ -39,6 +39,8 @@ from policies.cli_checks import (
     read_json,
     seed_int,
 )
+from policies.common import METHODS, REPO_DIR, OverrideError, load_harness_config, with_overrides
+from policies.curves import learning_figures, read_episodes
 
 RESULT_FIELDS = ["method", "seed", "setting", "timesteps", "final_return", "steps_to_90pct", "wall_s", "run_dir"]
 
@@ -81,9 +83,6 @@ def trial_dir(out: str, method: str, seed: int, overrides: list[str]) -> str:
 
 def run_trial(spec: dict) -> dict:
     """Train one (method, seed, setting) with policies.train (resuming if interrupted) and return its figures."""
-    from policies.common import REPO_DIR
-    from policies.curves import learning_figures, read_episodes
-
     out = spec["run_dir"]
     summary_path = os.path.join(out, "summary.json")
     done = None
@@ -112,13 +111,13 @@ def run_trial(spec: dict) -> dict:
 
 
 def _tune_trainable(config: dict) -> None:
-    from ray import tune
+    from ray import tune  # heavy (ray): only the sweep's trials need it
 
     tune.report(run_trial(config["spec"]))
 
 
 def run_sweep(specs: list[dict], out: str, cpus_per_trial: float = 1.0) -> list[dict]:
-    import ray
+    import ray  # heavy: imported when a sweep starts, not when its arguments are checked
     from ray import tune
 
     if not ray.is_initialized():
@@ -195,8 +194,6 @@ _seed.__name__ = "seeds (whole numbers ≥ 0)"
 
 def check_settings(settings: list[list[str]]) -> None:
     """Every setting's overrides as policies.train will apply them, before a trial starts (else each fails)."""
-    from policies.common import OverrideError, load_harness_config, with_overrides
-
     cfg = load_harness_config()
     for overrides in settings:
         try:
@@ -207,8 +204,6 @@ def check_settings(settings: list[list[str]]) -> None:
 
 def main(argv=None) -> list[dict]:
     """Run the sweep; bad arguments raise SweepError (on the command line: one line, exit code 2)."""
-    from policies.common import METHODS
-
     args = parse_args(argv)
     methods = parse_list(args.methods, "--methods", str)
     unknown = [m for m in methods if m not in METHODS]
@@ -226,7 +221,7 @@ def main(argv=None) -> list[dict]:
         raise SweepError(f"--cpus-per-trial: expected at most the {cores} cores of this machine (or a cluster "
                          f"in RAY_ADDRESS), got {args.cpus_per_trial:g}")
     output_dir(args.out, "--out")
-    threads = max(1, int(round(args.cpus_per_trial)))
+    threads = max(1, round(args.cpus_per_trial))
     specs = [{"method": m, "seed": s, "timesteps": args.timesteps, "overrides": o, "threads": threads,
               "run_dir": trial_dir(args.out, m, s, o)} for m in methods for s in seeds for o in settings]
     dirs = [spec["run_dir"] for spec in specs]

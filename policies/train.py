@@ -57,6 +57,7 @@ from policies.common import (
     make_env,
     with_overrides,
 )
+from policies.export import export_run
 from sim_harness.envs.snake_env import DEFAULT_CONFIG
 
 # PPO hyperparameters (the paper gives only the network: three tanh hidden layers [64, 32, 32]).
@@ -406,8 +407,6 @@ def main(argv=None) -> dict:
     with open(os.path.join(out, "summary.json"), "w") as f:
         strict_json.dump(summary, f, indent=2)
     if not args.no_export:
-        from policies.export import export_run
-
         export_run(out, os.path.join(out, "policy.onnx"))
     print(strict_json.dumps(summary))
     return summary

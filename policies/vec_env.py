@@ -8,6 +8,7 @@ stream away from the state before it, and PPO learned to avoid the target (docs/
 """
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
@@ -19,8 +20,6 @@ class SB3BatchedEnv(VecEnv):
         low, high = env.single_action_space.low, env.single_action_space.high
         self.env, self.goal_bootstrap = env, goal_bootstrap
         self._scale, self._centre = (high - low) / 2.0, (high + low) / 2.0
-        import gymnasium as gym
-
         unit = gym.spaces.Box(-1.0, 1.0, low.shape, dtype=np.float32)
         super().__init__(env.num_envs, env.single_observation_space, unit)
         self._actions = None

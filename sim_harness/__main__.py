@@ -6,7 +6,15 @@ import dataclasses
 import sys
 
 from firmware_py import strict_json
+from firmware_py.cli import _input_errors
 from firmware_py.cli_args import OneLineParser, bad_input, float_in, float_list
+from firmware_py.config import HarnessCfg, TaskCfg, load_config
+from firmware_py.daemon.signals import install_stop_handlers
+from firmware_py.paths import PathSpecError, parse_path
+from firmware_py.sdnotify import Notifier
+from sim_harness.faults import FaultSpecError
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
+from sim_harness.hil import HilSpecError, parse_hil_spec
 
 _start = float_list(3, "X,Y,YAW (metres, metres, radians)")
 
@@ -19,8 +27,6 @@ def _in_config_range(section, key: str):
 
 def _path_spec(text: str) -> str:
     """--path: checked by the one path parser, so '' or a typo is refused, never silently the config's path."""
-    from firmware_py.paths import PathSpecError, parse_path
-
     try:
         parse_path(text)
     except PathSpecError as exc:
@@ -43,15 +49,6 @@ def print_table(summary: dict, run_dir: str | None, wall_s: float) -> None:
 
 
 def cmd_run(args) -> int:
-    from firmware_py.cli import _input_errors
-    from firmware_py.config import load_config
-    from firmware_py.daemon.signals import install_stop_handlers
-    from firmware_py.paths import PathSpecError
-    from firmware_py.sdnotify import Notifier
-    from sim_harness.faults import FaultSpecError
-    from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
-    from sim_harness.hil import HilSpecError, parse_hil_spec
-
     config_path = args.config or DEFAULT_CONFIG
     try:
         hil = parse_hil_spec(args.hil) if args.hil else None
@@ -85,8 +82,6 @@ def cmd_run(args) -> int:
 
 
 def main(argv=None) -> int:
-    from firmware_py.config import HarnessCfg, TaskCfg
-
     parser = OneLineParser(prog="python -m sim_harness", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run the daemon against the simulated robot and print its tracking figures")

@@ -31,7 +31,6 @@ from firmware_py.devices.maestro import JointCalibration
 from firmware_py.paths import PathTracker, parse_path
 from firmware_py.telemetry import foxglove
 from sim_harness import model as sim
-from sim_harness.twins.camera import AsyncRenderedCamera, RenderedCamera
 from sim_harness.faults import FaultScheduler, parse_faults
 from sim_harness.perturb import (
     PHYSICS_KNOBS,
@@ -41,6 +40,7 @@ from sim_harness.perturb import (
     parse_perturb,
 )
 from sim_harness.twins import Ax12aTwin, MaestroTwin
+from sim_harness.twins.camera import AsyncRenderedCamera, RenderedCamera
 
 DEFAULT_CONFIG = os.path.join(os.path.dirname(__file__), "configs", "harness.yaml")
 

@@ -106,13 +106,11 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
         frame = Frame(image=image, stamp_s=stamp, frame_id=n)
         shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
         if n % 2 == 0:
-            base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
-                                                         camera_params, size))
-            pose, to = _time(lambda: ours.update(frame, pan, prior))
+            base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
+            pose, to = _time(ours.update, frame, pan, prior)
         else:
-            pose, to = _time(lambda: ours.update(frame, pan, prior))
-            base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
-                                                         camera_params, size))
+            pose, to = _time(ours.update, frame, pan, prior)
+            base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
         n += 1
         full_scans += ours.detector.last_path == "full"
         t_ours.append(to)
@@ -146,7 +144,13 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
     }
 
 
-def _time(fn):
+def _detect_full_frame(baseline, image, camera_params, size_m: float):
+    """The baseline as a user would call it: the grey conversion is part of its time."""
+    return baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True, camera_params, size_m)
+
+
+def _time(fn, *args):
+    """fn(*args) and its wall time in ms."""
     t0 = time.perf_counter()
-    out = fn()
+    out = fn(*args)
     return out, (time.perf_counter() - t0) * 1e3

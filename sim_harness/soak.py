@@ -33,7 +33,7 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
     cfg = cfg.replace(rates=dataclasses.replace(cfg.rates, lock_memory=True))  # as on the robot
     out_dir = out_dir or tempfile.mkdtemp(prefix="soak-")
     h = Harness(cfg, DEFAULT_CONFIG, out_dir, True, sys.stderr, realtime=True)
-    every = int(round(10.0 / h.tick_s))
+    every = round(10.0 / h.tick_s)
     rss: list[tuple[float, float]] = []
 
     def on_tick(harness) -> None:

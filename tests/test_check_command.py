@@ -17,7 +17,8 @@ POLICY = os.path.abspath("policies/hierarchical.onnx")
 
 
 def _config(tmp_path, pan_port, joints_port, **changes):
-    data = yaml.safe_load(open("sim_harness/configs/harness.yaml"))
+    with open("sim_harness/configs/harness.yaml") as f:
+        data = yaml.safe_load(f)
     data["devices"]["pan"]["port"] = pan_port
     data["devices"]["pan"]["timeout_s"] = 0.2
     data["devices"]["joints"]["port"] = joints_port

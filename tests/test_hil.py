@@ -7,11 +7,14 @@ import time
 import numpy as np
 import pytest
 
+from firmware_py.config import load_config
 from firmware_py.devices import DeviceTimeout
 from firmware_py.devices.dynamixel import Ax12aPanAxis, PanCalibration
 from firmware_py.devices.maestro import JointCalibration, MaestroJointBus
 from sim_harness.__main__ import main as harness_main
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 from sim_harness.hil import Ax12aWatcher, HilSpecError, MaestroWatcher, SerialProxy, parse_hil_spec
+from sim_harness.hil.compare import compare
 from sim_harness.twins import Ax12aTwin, MaestroTwin
 
 CAL = PanCalibration()
@@ -136,13 +139,11 @@ def test_a_harness_run_with_the_pan_servo_in_the_loop_survives_an_unplug(tmp_pat
     """The daemon, real time, against a stand-in AX-12A behind the proxy; unplugged 3 s in, back 0.5 s later:
     the daemon rides it out (pan retries), the proxy reports the disconnect, the physics followed the
     servo's reported position."""
-    from firmware_py.config import load_config
-    from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
-
     cfg = with_overrides(load_config(DEFAULT_CONFIG), path="line:y=0.5", duration=6.0)
     link = str(tmp_path / "real-ax12a")
-    with Ax12aTwin(servo_id=cfg.devices.pan.id, calibration=CAL, moves_itself=True, link_path=link) as real:
-        harness = Harness(cfg, DEFAULT_CONFIG, str(tmp_path / "runs"), True, open(os.devnull, "w"), hil={"pan": link})
+    with (Ax12aTwin(servo_id=cfg.devices.pan.id, calibration=CAL, moves_itself=True, link_path=link) as real,
+          open(os.devnull, "w") as quiet):
+        harness = Harness(cfg, DEFAULT_CONFIG, str(tmp_path / "runs"), True, quiet, hil={"pan": link})
         events = {}
 
         def unplug_then_replug(h):
@@ -169,8 +170,6 @@ def test_a_harness_run_with_the_pan_servo_in_the_loop_survives_an_unplug(tmp_pat
 def test_hil_run_tracks_within_10_percent_of_lock_step():
     """Issue 16's target, on the same path: a twin standing in for the real pan servo behind the proxy, in
     real time, against the lock-step run (python -m sim_harness.hil.compare prints the same figures)."""
-    from sim_harness.hil.compare import compare
-
     out = compare("line:y=0.5", 20.0)
     for k in ("cross_track_mean_m", "cross_track_p95_m", "progress_m"):
         assert out[f"rel_diff_{k}"] <= 0.10, (k, out[f"lockstep_{k}"], out[f"hil_{k}"])

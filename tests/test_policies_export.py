@@ -12,6 +12,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from firmware_py.controllers.onnx_policy import OnnxPolicy, PolicyLoadError
 from firmware_py.daemon.factory import policy_expectation
+from firmware_py.observation import layout
 from policies.common import load_harness_config, make_env
 from policies.export import TorchActor, actor_params, export_model, read_card
 from policies.train import CLIP_OBS, NET_ARCH, BoundedMeanPolicy
@@ -34,8 +35,6 @@ def fresh_model(method: str, seed: int = 0, bounded: bool = True):
 
 
 def random_obs(n: int, seed: int = 1, size: int | None = None) -> np.ndarray:
-    from firmware_py.observation import layout
-
     size = size or layout(load_harness_config().observation.layout).size
     rng = np.random.default_rng(seed)
     obs = np.empty((n, size), np.float32)

@@ -19,7 +19,7 @@ def test_a_tiny_sweep_trains_every_trial_and_writes_results(tmp_path):
     out = tmp_path / "sweep"
     proc = subprocess.run([sys.executable, "-m", "policies.sweep", "--methods", "hierarchical", "--seeds", "1,2",
                            "--timesteps", "4096", "--out", str(out)], cwd=REPO, capture_output=True, text=True,
-                          timeout=600, env={**os.environ, "RAY_ADDRESS": ""})
+                          timeout=600, env={**os.environ, "RAY_ADDRESS": ""}, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     with open(out / "results.csv") as f:
         rows = list(csv.DictReader(f))
@@ -59,5 +59,6 @@ def test_summary_gives_mean_and_spread_over_seeds():
                                   ["--methods", "hierarchical", "--seeds", "1", "--set", "oops"]])
 def test_bad_arguments_give_one_line_and_exit_2(args, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "policies.sweep", *args, "--timesteps", "10", "--out",
-                           str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
+                           str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120,
+                          check=False)
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr

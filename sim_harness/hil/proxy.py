@@ -26,7 +26,7 @@ from firmware_py.devices.dynamixel import ax12a_table as ax
 from firmware_py.devices.dynamixel.calibration import PanCalibration
 from firmware_py.devices.maestro import protocol as mp
 from firmware_py.devices.maestro.calibration import JointCalibration
-from sim_harness.twins.ax12a_twin import INST_READ, INST_WRITE, BROADCAST_ID, Protocol1Framer, checksum
+from sim_harness.twins.ax12a_twin import BROADCAST_ID, INST_READ, INST_WRITE, Protocol1Framer, checksum
 from sim_harness.twins.maestro_wire import MaestroCommandParser
 
 T = ax.CONTROL_TABLE
