@@ -22,3 +22,15 @@ def test_interfaces_import_without_drivers():
     code = ("import sys, firmware_py.devices\n"
             "sys.exit(1 if {'cv2', 'dynamixel_sdk', 'serial'} & set(sys.modules) else 0)\n")
     assert subprocess.run([sys.executable, "-c", code], timeout=60, check=False).returncode == 0
+
+
+def test_the_robot_cli_imports_no_sim_or_training_library():
+    """`python -m firmware_py` imports its whole command set at the top: still nothing of the simulator's."""
+    code = (
+        "import sys, firmware_py.cli\n"
+        f"bad = [m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}]\n"
+        "print(bad)\n"
+        "sys.exit(1 if bad else 0)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
