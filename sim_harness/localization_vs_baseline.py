@@ -23,10 +23,12 @@ import cv2
 import numpy as np
 import pupil_apriltags
 
+from firmware_py.config import load_config
 from firmware_py.daemon.factory import build_localizer
 from firmware_py.devices.base import Frame
 from firmware_py.localization.detector import free_detector
 from firmware_py.localization.geometry import wrap_angle
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 
 @dataclass
@@ -69,9 +71,6 @@ def record_run(duration_s: float = 60.0, controller: str = "los", path: str = "c
                start=(-0.25, 2.0, math.pi), **overrides):
     """Run the harness (lock-step, nothing written) with the localiser's calls recorded.
     Returns (HarnessRun, LocalizerCalls)."""
-    from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
-    from firmware_py.config import load_config
-
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, path=path, start=list(start),
                          duration=duration_s, target_distance=1e5, **overrides)
     log = LocalizerCalls()
@@ -107,13 +106,11 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
         frame = Frame(image=image, stamp_s=stamp, frame_id=n)
         shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
         if n % 2 == 0:
-            base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
-                                                         camera_params, size))
-            pose, to = _time(lambda: ours.update(frame, pan, prior))
+            base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
+            pose, to = _time(ours.update, frame, pan, prior)
         else:
-            pose, to = _time(lambda: ours.update(frame, pan, prior))
-            base_dets, tb = _time(lambda: baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True,
-                                                         camera_params, size))
+            pose, to = _time(ours.update, frame, pan, prior)
+            base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
         n += 1
         full_scans += ours.detector.last_path == "full"
         t_ours.append(to)
@@ -147,7 +144,13 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
     }
 
 
-def _time(fn):
+def _detect_full_frame(baseline, image, camera_params, size_m: float):
+    """The baseline as a user would call it: the grey conversion is part of its time."""
+    return baseline.detect(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), True, camera_params, size_m)
+
+
+def _time(fn, *args):
+    """fn(*args) and its wall time in ms."""
     t0 = time.perf_counter()
-    out = fn()
+    out = fn(*args)
     return out, (time.perf_counter() - t0) * 1e3
