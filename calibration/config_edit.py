@@ -26,6 +26,8 @@ from collections.abc import Mapping, Sequence
 
 import yaml
 
+from firmware_py.config import ConfigError, load_config
+
 _NUMBER = re.compile(r"^[-+]?(\d[\d_]*)?\.?\d*([eE][-+]?\d+)?$")
 Key = tuple  # e.g. ("devices", "pan", "zero_ticks") or ("devices", "joints", "channels", 3, "neutral_us")
 
@@ -115,8 +117,6 @@ def write_config_values(path: str, changes: Mapping[Key, float]) -> list[tuple[s
     Raises ConfigEditError, or firmware_py.config.ConfigError when the edited config does not validate
     (the file is then left as it was).
     """
-    from firmware_py.config import ConfigError, load_config
-
     path = os.path.realpath(path)  # a symlinked config: edit the file it points to
     with open(path, encoding="utf-8") as fh:
         text = fh.read()

@@ -12,9 +12,13 @@ import os
 import cv2
 import numpy as np
 
+from firmware_py.localization.marker_map import Marker, MarkerMap, MarkerMapError
 from firmware_py.localization.tag_image import ARUCO_DICTIONARIES, square_bits, tag_square
 
-from firmware_py.localization.marker_map import Marker, MarkerMap, MarkerMapError
+try:  # optional: only for the PNG's DPI record and the PDF; cv2 writes a plain PNG without it
+    from PIL import Image
+except ImportError:
+    Image = None
 
 M_PER_INCH = 0.0254
 CROP_MARGIN_M = 0.012  # paper outside the cut line that carries the crop marks
@@ -130,10 +134,6 @@ def render_sheet(mm: MarkerMap, marker: Marker, dpi: int) -> tuple[np.ndarray, d
 
 
 def write_sheets(mm: MarkerMap, out_dir: str, dpi: int, pdf: bool = True) -> list[str]:
-    try:
-        from PIL import Image  # only for the PNG's DPI record and the PDF; cv2 writes a plain PNG without it
-    except ImportError:
-        Image = None
     os.makedirs(out_dir, exist_ok=True)
     written = []
     for marker in mm.markers.values():  # file order
