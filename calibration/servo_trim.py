@@ -81,79 +81,110 @@ def trim_joints(bus, *, joints: Sequence[int] | None = None, ask: Callable[[str]
     `joints`: 0-based indices to trim, default all. Raises TrimAborted on 'q' (the joints are left at the pulses
     sent last; the caller decides what to write, i.e. nothing).
     """
-    cals = list(bus.calibrations)
-    pulses = [c.neutral_us for c in cals]  # what each joint is being sent
-    order = list(range(len(cals))) if joints is None else list(joints)
+    session = _TrimSession(bus, ask, say, sleep, swing_rad, step_us, max_trim_us, nominal_us)
+    cals = session.cals
     results = {i: JointTrim(i, c.channel, c.neutral_us, c.direction, c.neutral_us, c.direction, skipped=True)
                for i, c in enumerate(cals)}
+    session.send()
+    say(f"All {len(cals)} joints at their configured neutral pulses.")
+    for i in range(len(cals)) if joints is None else joints:
+        trim = session.trim(i)
+        if trim is not None:
+            results[i] = trim
+    return [results[i] for i in range(len(cals))]
 
-    def send() -> None:
-        bus.send_angles(_angles_for(cals, pulses))
 
-    def prompt(text: str) -> str:
-        answer = ask(text)
+class _TrimSession:
+    """The pulses being sent to every joint, and the dialogue that trims one joint at a time."""
+
+    def __init__(self, bus, ask, say, sleep, swing_rad, step_us, max_trim_us, nominal_us):
+        self.bus, self.ask, self.say, self.sleep = bus, ask, say, sleep
+        self.swing_rad, self.step_us, self.max_trim_us, self.nominal_us = swing_rad, step_us, max_trim_us, nominal_us
+        self.cals: list[JointCalibration] = list(bus.calibrations)
+        self.pulses = [c.neutral_us for c in self.cals]  # what each joint is being sent
+
+    def send(self) -> None:
+        self.bus.send_angles(_angles_for(self.cals, self.pulses))
+
+    def set_pulse(self, i: int, pulse_us: float) -> None:
+        self.pulses[i] = pulse_us
+        self.send()
+
+    def prompt(self, text: str) -> str:
+        answer = self.ask(text)
         if answer.strip().lower() in ("q", "quit"):
             raise TrimAborted("quit by the technician: nothing written")
         return answer.strip()
 
-    send()
-    say(f"All {len(cals)} joints at their configured neutral pulses.")
-    for i in order:
-        c = cals[i]
-        n = i + 1
-        swing_us = c.us_per_rad * swing_rad
-        lo, hi = c.neutral_us - swing_us, c.neutral_us + swing_us
-        if lo < c.min_us or hi > c.max_us:  # keep the swing inside the end stops
+    def trim(self, i: int) -> JointTrim | None:
+        """Joint i's direction, then its neutral; None if the technician skips it."""
+        c, n = self.cals[i], i + 1
+        self.say(f"\nJoint {n} (channel {c.channel}, between modules {n} and {n + 1}; neutral {c.neutral_us:g} µs, "
+                 f"direction {c.direction:+d}).")
+        direction = self.ask_direction(i)
+        if direction is None:
+            self.set_pulse(i, c.neutral_us)
+            self.say(f"  joint {n} skipped: kept as configured")
+            return None
+        if direction != c.direction:
+            self.say(f"  joint {n}: direction {c.direction:+d} -> {direction:+d}")
+        neutral = self.nudge_neutral(i, direction)
+        self.say(f"  joint {n}: neutral {neutral:g} µs, direction {direction:+d}")
+        return JointTrim(i, c.channel, neutral, direction, c.neutral_us, c.direction)
+
+    def swing_us(self, c: JointCalibration) -> float:
+        swing_us = c.us_per_rad * self.swing_rad
+        if c.neutral_us - swing_us < c.min_us or c.neutral_us + swing_us > c.max_us:  # inside the end stops
             swing_us = max(0.0, min(c.neutral_us - c.min_us, c.max_us - c.neutral_us))
-        say(f"\nJoint {n} (channel {c.channel}, between modules {n} and {n + 1}; neutral {c.neutral_us:g} µs, "
-            f"direction {c.direction:+d}).")
-        # 1. direction
+        return swing_us
+
+    def ask_direction(self, i: int) -> int | None:
+        """Swing joint i until the technician says which way it went: its direction, None to skip it."""
+        c, n = self.cals[i], i + 1
+        swing_us = self.swing_us(c)
         while True:
             for _ in range(SWING_REPEATS):
                 for sign in (+1, 0, -1, 0):
-                    pulses[i] = c.neutral_us + sign * c.direction * swing_us
-                    send()
-                    sleep(SWING_HOLD_S)
-            a = prompt(f"Joint {n} swung ±{math.degrees(swing_us / c.us_per_rad):.0f}°. Did the head side turn "
-                       "LEFT first, relative to the tail side (counter-clockwise seen from above)? [y/n, r = repeat, "
-                       "s = skip, q = quit] ").lower()
-            if a in ("y", "yes", "n", "no", "s", "skip"):
-                break
+                    self.set_pulse(i, c.neutral_us + sign * c.direction * swing_us)
+                    self.sleep(SWING_HOLD_S)
+            a = self.prompt(f"Joint {n} swung ±{math.degrees(swing_us / c.us_per_rad):.0f}°. Did the head side "
+                            "turn LEFT first, relative to the tail side (counter-clockwise seen from above)? "
+                            "[y/n, r = repeat, s = skip, q = quit] ").lower()
+            if a in ("s", "skip"):
+                return None
+            if a in ("y", "yes", "n", "no"):
+                return c.direction if a in ("y", "yes") else -c.direction
             if a not in ("r", "repeat", ""):
-                say("  answer y, n, r, s or q")
-        if a in ("s", "skip"):
-            pulses[i] = c.neutral_us
-            send()
-            say(f"  joint {n} skipped: kept as configured")
-            continue
-        direction = c.direction if a in ("y", "yes") else -c.direction
-        if direction != c.direction:
-            say(f"  joint {n}: direction {c.direction:+d} -> {direction:+d}")
-        # 2. neutral
+                self.say("  answer y, n, r, s or q")
+
+    def nudge_neutral(self, i: int, direction: int) -> float:
+        """Hold joint i at its neutral and move it by the technician's nudges until Enter; the accepted pulse."""
+        c, n = self.cals[i], i + 1
         neutral = c.neutral_us
-        pulses[i] = neutral
-        send()
+        self.set_pulse(i, neutral)
         while True:
-            a = prompt(f"Joint {n} at {neutral:g} µs ({neutral - nominal_us:+g} from {nominal_us:g}). Nudge until "
-                       f"modules {n} and {n + 1} are in line: '+' turns it left, '-' right ({step_us:g} µs each, "
-                       "'+++', '+20'), Enter accepts, q quits: ")
+            a = self.prompt(f"Joint {n} at {neutral:g} µs ({neutral - self.nominal_us:+g} from {self.nominal_us:g}). "
+                            f"Nudge until modules {n} and {n + 1} are in line: '+' turns it left, '-' right "
+                            f"({self.step_us:g} µs each, '+++', '+20'), Enter accepts, q quits: ")
             if a == "":
-                break
-            delta = parse_nudge(a, step_us)
-            if delta is None:
-                say("  type '+' or '-' (repeat for more, or e.g. +20 for µs), Enter to accept, q to quit")
-                continue
-            new = neutral + direction * delta  # '+' = left = a positive angle = pulse up when direction is +1
-            if abs(new - nominal_us) > max_trim_us:
-                say(f"  {new:g} µs is more than {max_trim_us:g} µs from {nominal_us:g}: re-seat the servo horn one "
-                    "spline tooth towards straight instead, then rerun this joint")
-                continue
-            if not c.min_us < new < c.max_us:
-                say(f"  {new:g} µs is outside the configured range {c.min_us:g}..{c.max_us:g} µs")
-                continue
-            neutral = new
-            pulses[i] = neutral
-            send()
-        results[i] = JointTrim(i, c.channel, neutral, direction, c.neutral_us, c.direction)
-        say(f"  joint {n}: neutral {neutral:g} µs, direction {direction:+d}")
-    return [results[i] for i in range(len(cals))]
+                return neutral
+            new = self.nudged(c, neutral, direction, a)
+            if new is not None:
+                neutral = new
+                self.set_pulse(i, neutral)
+
+    def nudged(self, c: JointCalibration, neutral: float, direction: int, answer: str) -> float | None:
+        """The pulse after the nudge `answer`; None (and why) if it is not a nudge or leaves the allowed range."""
+        delta = parse_nudge(answer, self.step_us)
+        if delta is None:
+            self.say("  type '+' or '-' (repeat for more, or e.g. +20 for µs), Enter to accept, q to quit")
+            return None
+        new = neutral + direction * delta  # '+' = left = a positive angle = pulse up when direction is +1
+        if abs(new - self.nominal_us) > self.max_trim_us:
+            self.say(f"  {new:g} µs is more than {self.max_trim_us:g} µs from {self.nominal_us:g}: re-seat the servo "
+                     "horn one spline tooth towards straight instead, then rerun this joint")
+            return None
+        if not c.min_us < new < c.max_us:
+            self.say(f"  {new:g} µs is outside the configured range {c.min_us:g}..{c.max_us:g} µs")
+            return None
+        return new
