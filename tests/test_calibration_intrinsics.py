@@ -8,6 +8,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from calibration.__main__ import main
 from calibration.boards import BoardSpecError, Detection, parse_board
@@ -65,8 +66,6 @@ def test_real_photographs_calibrate_below_one_pixel(real_result, capsys):
 def test_camera_info_twin_holds_the_same_calibration(real_result):
     """ROS tools read camera_info YAML: the calibration writes one beside the OpenCV file, with the
     camera_calibration_parsers fields, and the daemon's loader reads it back to the same values."""
-    import yaml
-
     _, out = real_result
     ros_path = os.path.join(os.path.dirname(out), "intrinsics.camera_info.yaml")
     with open(ros_path) as fh:
@@ -235,3 +234,31 @@ def test_live_command_end_to_end_on_a_video_file(tmp_path, capsys):
     assert views_used(str(out)) == 16 and load_intrinsics(str(out)).rms_px < 1.0
     assert len(os.listdir(saved)) == 16
     assert capsys.readouterr().err.count("captured") == 16
+
+
+def _lone_config(tmp_path, camera="width: 960, height: 720"):
+    """The robot config alone in a folder: the intrinsics, marker map and policy it names do not exist."""
+    with open(os.path.join(ROOT, "firmware_py", "configs", "robot.yaml"), encoding="utf-8") as fh:
+        text = fh.read()
+    path = tmp_path / "robot.yaml"
+    path.write_text(text.replace("width: 640, height: 480", camera))
+    return path
+
+
+@needs_real
+def test_config_whose_intrinsics_file_does_not_exist_yet(tmp_path, capsys):
+    """A new robot: --config writes the intrinsics file the config names (relative to it) though neither it
+    nor the other files the config names exist yet."""
+    cfg = _lone_config(tmp_path)
+    assert main(["intrinsics", "--images", REAL, "--board", BOARD, "--config", str(cfg)]) == 0
+    intr = load_intrinsics(str(tmp_path / "intrinsics_d435i_640x480.yaml"))
+    assert (intr.width, intr.height) == (960, 720) and intr.rms_px < 1.0
+    assert str(tmp_path / "intrinsics_d435i_640x480.yaml") in capsys.readouterr().out
+
+
+def test_config_errors_name_the_file_and_the_key(tmp_path, capsys):
+    """The config is read by the project's loader: a missing key is one line naming the file and the key."""
+    cfg = _lone_config(tmp_path, camera="height: 720")
+    assert main(["intrinsics", "--images", str(tmp_path), "--board", BOARD, "--config", str(cfg)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and str(cfg) in lines[0] and "devices.camera.width: missing" in lines[0]

@@ -1,6 +1,7 @@
 """Marker sheets: the printed tag decodes to its id and its black square has the true size at the DPI."""
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -8,8 +9,11 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from PIL import Image
 
 from calibration.__main__ import main
+from firmware_py.localization.detector import TagDetector
+from firmware_py.localization.intrinsics import CameraIntrinsics
 from firmware_py.localization.marker_map import MarkerMapError, load_marker_map
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -39,9 +43,6 @@ def black_square_px(img):
 
 @pytest.mark.parametrize("size_m,dpi", [(0.30, 72), (0.05, 300)])
 def test_sheets_decode_and_have_true_size(tmp_path, size_m, dpi):
-    from firmware_py.localization.detector import TagDetector
-    from firmware_py.localization.intrinsics import CameraIntrinsics
-
     path = write_map(tmp_path, {**MAP, "tag_size_m": size_m})
     out = tmp_path / "sheets"
     assert main(["markers", "--map", path, "--out", str(out), "--dpi", str(dpi)]) == 0
@@ -67,8 +68,6 @@ def test_sheets_decode_and_have_true_size(tmp_path, size_m, dpi):
         assert ids is not None and ids.ravel().tolist() == [m["id"]]
         w, h = black_square_px(img)  # the pixels themselves: within 1 px of the true size
         assert abs(w - expected_px) < 1.0 and abs(h - expected_px) < 1.0, (w, h, expected_px)
-        from PIL import Image
-
         assert tuple(round(v) for v in Image.open(png).info["dpi"]) == (dpi, dpi)
     at.close()
 
@@ -130,3 +129,14 @@ def test_sheets_for_the_configs_marker_map(tmp_path):
                  "--no-pdf"]) == 0
     ids = sorted(load_marker_map(os.path.join(cfg_dir, "markers_arena.yaml")).markers)
     assert sorted(p.name for p in out.iterdir()) == [f"tag36h11_id{i:03d}.png" for i in ids]
+
+
+def test_sheets_before_the_camera_is_calibrated(tmp_path):
+    """--config needs the marker map, not the intrinsics file (the sheets may be printed first)."""
+    cfg_dir = os.path.join(ROOT, "firmware_py", "configs")
+    shutil.copy(os.path.join(cfg_dir, "robot.yaml"), tmp_path / "robot.yaml")
+    shutil.copy(os.path.join(cfg_dir, "markers_arena.yaml"), tmp_path / "markers_arena.yaml")
+    out = tmp_path / "sheets"
+    assert main(["markers", "--config", str(tmp_path / "robot.yaml"), "--out", str(out), "--dpi", "36",
+                 "--no-pdf"]) == 0
+    assert len(list(out.iterdir())) == len(load_marker_map(str(tmp_path / "markers_arena.yaml")).markers)

@@ -4,13 +4,16 @@ while the pan moves. The routine must find the twin's zero within 1°, and write
 
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import mujoco
 import pytest
+import yaml
 
 from calibration.__main__ import main
-from calibration.pan_zero import PanZeroError, check, fit, measure_pan_zero
+from calibration.pan_zero import PanSample, PanZeroError, check, fit, measure_pan_zero
 from firmware_py.config import load_config
 from firmware_py.daemon.factory import build_pan
 from firmware_py.devices.dynamixel import Ax12aPanAxis, PanCalibration
@@ -89,8 +92,6 @@ def pan_driver(cfg, rig: SimRig) -> Ax12aPanAxis:
 
 def config_tree(tmp_path: Path, rig: SimRig, direction: int = 1) -> Path:
     """robot.yaml as shipped, beside intrinsics and a marker map for the simulated camera and jig."""
-    import yaml
-
     d = tmp_path / "firmware_py" / "configs"
     d.mkdir(parents=True)
     text = (ROOT / "firmware_py" / "configs" / "robot.yaml").read_text()
@@ -180,8 +181,6 @@ def test_marker_out_of_view_is_refused(tmp_path, rig_factory, capsys):
 
 def test_fit_and_checks_on_made_up_samples():
     """The algebra without rendering: δ, slope, and each refusal."""
-    from calibration.pan_zero import PanSample
-
     cal = PanCalibration(512, 1)
     delta = math.radians(2.0)
 
@@ -215,9 +214,6 @@ def test_fit_and_checks_on_made_up_samples():
 
 
 def test_help_lists_the_device_commands():
-    import subprocess
-    import sys
-
     for cmd in ("pan-zero", "servo-trim"):
         r = subprocess.run([sys.executable, "-m", "calibration", cmd, "--help"], cwd=ROOT, capture_output=True,
                            text=True, timeout=60, check=False)

@@ -4,6 +4,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+import yaml
 
 from calibration.__main__ import main
 from calibration.config_edit import (
@@ -58,8 +59,6 @@ class Technician:
 
 @pytest.fixture
 def twin():
-    import yaml
-
     shipped = yaml.safe_load((ROOT / "firmware_py" / "configs" / "robot.yaml").read_text())
     t = MaestroTwin(crc_enabled=bool(shipped["devices"]["joints"].get("crc", False)), **ROBOT_BOARD)  # as the board is set up
     yield t
