@@ -312,8 +312,9 @@ def _describe(meta: dict, typ) -> str:
 
 
 class _Loader:
-    def __init__(self, source: str):
+    def __init__(self, source: str, check_files: bool = True):
         self.source = source
+        self.check_files = check_files  # off: a run's config copy read where its files are not (analysis)
         self.base_dir = os.path.dirname(os.path.abspath(source)) if source else os.getcwd()
 
     def fail(self, key: str, expected: str, got) -> typing.NoReturn:
@@ -386,7 +387,7 @@ class _Loader:
             self.fail(key, _describe(meta, typ), raw)
         if meta.get("relpath") and val:
             val = val if os.path.isabs(val) else os.path.normpath(os.path.join(self.base_dir, val))
-            if meta.get("file") and not os.path.isfile(val):
+            if meta.get("file") and self.check_files and not os.path.isfile(val):
                 raise ConfigError(f"{self.source}: {key}: file not found: {val}")
         return val
 
@@ -399,7 +400,7 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
         parse_path(cfg.task.path)
     except PathSpecError as exc:
         raise ConfigError(f"{ld.source}: task.path: {exc}") from None
-    if cfg.controller.kind == "policy" and not os.path.isfile(cfg.controller.policy_file or ""):
+    if cfg.controller.kind == "policy" and ld.check_files and not os.path.isfile(cfg.controller.policy_file or ""):
         raise ConfigError(f"{ld.source}: controller.policy_file: file not found: {cfg.controller.policy_file!r}"
                           " (needed when controller.kind is policy)")
     if cfg.controller.kind == "los" and cfg.controller.los is None:
@@ -460,20 +461,21 @@ def _check_randomization(sim: SimCfg | None, ld: _Loader) -> None:
             ld.fail(f"sim.randomization.{key}", "[low, high] with low ≤ high", pair)
 
 
-def load_config_dict(data: dict, source: str = "<dict>") -> Config:
-    ld = _Loader(source)
+def load_config_dict(data: dict, source: str = "<dict>", check_files: bool = True) -> Config:
+    ld = _Loader(source, check_files)
     cfg = ld.build(Config, data, "")
     cfg = dataclasses.replace(cfg, source=source)
     _cross_checks(cfg, ld)
     return cfg
 
 
-def load_config(path: str) -> Config:
-    """Read and validate a config file; raise ConfigError with a one-line message on any problem."""
+def load_config(path: str, check_files: bool = True) -> Config:
+    """Read and validate a config file; raise ConfigError with a one-line message on any problem.
+    check_files=False: the files it names need not exist (a run's config copy, analysed on another machine)."""
     if not os.path.isfile(path):
         raise ConfigError(f"{path}: config file not found")
     data = read_yaml_file(path, lambda problem: ConfigError(f"{path}: {problem}"), "a YAML config")
-    return load_config_dict(data, path)
+    return load_config_dict(data, path, check_files)
 
 
 def config_to_dict(cfg: Config) -> dict:

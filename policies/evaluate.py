@@ -5,7 +5,7 @@
 
 Every run goes through sim_harness.rollout with a firmware_py controller, exactly as the daemon calls it:
 `OnnxPolicy` (onnxruntime, model card checked against the harness config) or `LineOfSight`. The figures come
-from sim_harness.metrics (DESIGN.md's definitions, on the true head position).
+from sim_harness.metrics.run_summary (DESIGN.md's definitions, on the true head position).
 
 The suite (fixed seeds), each run to a target 7 m along the path (~26 s, so that there is a converged stretch
 to measure):
@@ -28,6 +28,7 @@ import csv
 import dataclasses
 import math
 import os
+import pickle
 import sys
 
 import numpy as np
@@ -39,10 +40,10 @@ from firmware_py.controllers.onnx_policy import OnnxPolicy, PolicyLoadError
 from firmware_py.daemon.factory import build_controller, policy_expectation
 from firmware_py.paths import PathTracker, parse_path
 from policies.cli_checks import InputError, OneLineParser, exits_on_input_error, output_dir, read_json
-from policies.common import POLICIES_DIR, REPORTS_DIR, RUNS_DIR, load_harness_config
+from policies.common import METHODS, POLICIES_DIR, REPORTS_DIR, RUNS_DIR, action_limits, load_harness_config
 from sim_harness.envs.snake_env import SnakeEnv
 from sim_harness.envs.tasks import sample_task
-from sim_harness.metrics import tracking_figures
+from sim_harness.metrics import run_summary
 from sim_harness.rollout import Trajectory, rollout
 
 SUITE_SEED = 2022
@@ -135,12 +136,8 @@ class StochasticSB3(Controller):
     """
 
     def __init__(self, run_dir: str, seed: int = 0):
-        import pickle
-
         import torch
         from stable_baselines3 import PPO
-
-        from policies.common import METHODS, action_limits
 
         run = read_json(os.path.join(run_dir, "run.json"), "the run.json policies.train writes")
         if not isinstance(run, dict) or run.get("method") not in METHODS:
@@ -217,10 +214,13 @@ def load_controller(name: str, spec: str, cfg: Config):
 
 def run_case(controller, env: SnakeEnv, case: Case, seed: int = 0) -> tuple[dict, Trajectory]:
     traj = rollout(env, controller, seed=seed, options=case.options)
-    figures = tracking_figures(traj.t_s, traj.d_p_m, traj.head_cmd_rad, progress_m=traj.progress_along_m,
-                               reached_target=traj.success)
-    row = {"case": case.name, "kind": case.kind, "group": case.group, "path": case.path, "start": " ".join(f"{v:g}" for v in case.start),
-           **figures, "duration_s": traj.t_s[-1], "progress_m": traj.progress_m, "success": traj.success,
+    figures = run_summary(traj.t_s, traj.xy, traj.head_cmd_rad, parse_path(case.path), case.target_distance_m,
+                          reached_target=traj.success)
+    progress_m = figures.pop("progress_m")  # the column after duration_s, as before
+    row = {"case": case.name, "kind": case.kind, "group": case.group, "path": case.path,
+           "start": " ".join(f"{v:g}" for v in case.start),
+           **figures, "duration_s": traj.t_s[-1], "progress_m": progress_m,
+           "success": traj.success,
            "episode_return": traj.episode_return, "p_h_frac": float(np.mean(np.asarray(traj.p_h) > 0))}
     return row, traj
 

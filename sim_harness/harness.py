@@ -17,22 +17,28 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+import structlog
 import yaml
 
-from firmware_py.config import Config, load_config
+from firmware_py.config import Config, config_to_dict, load_config
 from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
 from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.daemon.session import open_session
+from firmware_py.daemon.states import State
 from firmware_py.daemon.timing import TickPacer
 from firmware_py.devices.dynamixel import PanCalibration
 from firmware_py.devices.maestro import JointCalibration
-from firmware_py.paths import PathTracker, parse_path
+from firmware_py.localization.marker_map import load_marker_map
+from firmware_py.paths import parse_path
 from firmware_py.telemetry import foxglove
+from firmware_py.yaml_file import read_yaml_file
 from sim_harness import model as sim
 from sim_harness.camera_twin import AsyncRenderedCamera, RenderedCamera
 from sim_harness.faults import FaultScheduler, parse_faults
+from sim_harness.hil import Ax12aWatcher, MaestroWatcher, SerialProxy
+from sim_harness.metrics import run_summary
 from sim_harness.perturb import (
     PHYSICS_KNOBS,
     NominalPhysics,
@@ -90,9 +96,6 @@ def with_overrides(cfg: Config, controller=None, policy=None, path=None, start=N
 def _marker_map_dict(path: str) -> dict:
     """The marker map as the model builder takes it, after the daemon's loader has checked it (MarkerMapError,
     one line, on a bad file: the raw YAML read alone let random bytes through as a UnicodeDecodeError)."""
-    from firmware_py.localization.marker_map import load_marker_map
-    from firmware_py.yaml_file import read_yaml_file
-
     load_marker_map(path)
     return read_yaml_file(path, ValueError, "a YAML marker map")
 
@@ -169,8 +172,6 @@ class Harness:
             self.session = open_session(cfg, self._config_copy(config_path), getattr(controller, "card", None),
                                         run_root=out_dir, stream=log_stream or sys.stderr, clock_now=self.clock.now)
         else:
-            import structlog
-
             self.session = None
             self._log = structlog.get_logger("firmware_py")
         log = self.session.log if self.session else self._log
@@ -178,14 +179,11 @@ class Harness:
         self.daemon = Daemon(cfg, devices, controller, build_localizer(cfg), self.clock, rec, log)
         self.truth = Truth()
         self.truth_writer = getattr(rec, "writer", None)
-        self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m)
         self.faults = FaultScheduler(faults, seed=h.seed)
         self.faults.attach(self)
 
     def _config_copy(self, config_path: str) -> str:
         """The run directory keeps the config as run, overrides included."""
-        from firmware_py.config import config_to_dict
-
         fd, path = tempfile.mkstemp(suffix=".yaml")
         with os.fdopen(fd, "w") as fh:
             yaml.safe_dump(config_to_dict(self.cfg), fh, sort_keys=False)
@@ -322,8 +320,6 @@ def _refuse_faults_on_real_devices(faults, hil: dict[str, str]) -> None:
 
 
 def _open_hil_proxies(cfg: Config, hil: dict[str, str], link_dir: str) -> dict:
-    from sim_harness.hil import Ax12aWatcher, MaestroWatcher, SerialProxy
-
     proxies = {}
     try:
         if "pan" in hil:
@@ -348,29 +344,17 @@ def run_harness(config_path: str = DEFAULT_CONFIG, out_dir: str | None = None, r
 
 
 def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:
-    """The DESIGN.md --json summary, from the TRUE head positions; the daemon's own summary is kept under
-    `daemon`."""
-    from firmware_py.daemon.states import State
-    from sim_harness.metrics import localization_figures, tracking_figures
-
-    tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m)
-    xy = np.array(truth.xy)
-    # the task is measured from where the daemon started following, i.e. from the start
-    tracker.reset(xy[0])
-    states = [tracker.update(p) for p in xy]
-    d_p = np.array([s.d_p_m for s in states])
-    seen = [v for v in truth.marker_visible if v is not None]
-    out = {
+    """The DESIGN.md --json summary, from the TRUE head positions (sim_harness.metrics.run_summary); the
+    daemon's own summary is kept under `daemon`."""
+    figures = run_summary(truth.t_s, truth.xy, truth.head_cmd_rad, parse_path(cfg.task.path),
+                          cfg.task.target_distance_m, est_xy=truth.est_xy,
+                          reached_target=daemon_summary["final_state"] == State.GOAL.value,
+                          pan_rad=truth.pan_rad, marker_seen=[v for v in truth.marker_visible if v is not None])
+    return {
         "path": cfg.task.path,
         "controller": cfg.controller.kind,
         "duration_s": float(truth.t_s[-1] - truth.t_s[0]) if truth.t_s else 0.0,
-        **tracking_figures(truth.t_s, d_p, truth.head_cmd_rad,
-                           progress_m=np.array([s.progress_m for s in states]),
-                           reached_target=daemon_summary["final_state"] == State.GOAL.value),
-        "progress_m": float(states[-1].progress_m) if states else 0.0,
-        "pan_abs_max_rad": float(np.max(np.abs(truth.pan_rad))) if truth.pan_rad else 0.0,
-        "marker_visible_frac": float(np.mean(seen)) if seen else 0.0,
-        **localization_figures(truth.xy, truth.est_xy),
+        **figures,
         "tick_p99_ms": daemon_summary["tick_p99_ms"],
         "deadline_misses": daemon_summary["deadline_misses"],
         "final_state": daemon_summary["final_state"],
@@ -379,4 +363,3 @@ def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:
         "faults_injected": {},  # filled in by Harness.run: what the harness injected, by --faults kind
         "daemon": daemon_summary,
     }
-    return out

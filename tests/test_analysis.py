@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from firmware_py.telemetry import read_telemetry
+from firmware_py.telemetry import TelemetryWriter, iter_telemetry, read_telemetry
 from sim_harness.analysis import analyze as an
 from sim_harness.analysis import fetch_logs as fl
+from sim_harness.analysis import load, summary
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 HAS_RSYNC = shutil.which("rsync") is not None
@@ -91,9 +92,8 @@ def test_summary_json_agrees_with_the_harness(analysed, harness_run):
 
 
 def test_policy_steps_and_head_swing_match_the_harness(harness_run):
-    """The ticks the analysis takes as controller steps are the ones the harness saw (via the head command)."""
-    run = an.load_run(harness_run.run_dir)
-    s = an.series_of(run)
+    """The ticks /tick marks as controller steps are the ones the harness saw (via the head command)."""
+    s = load.series_of(load.load_run(harness_run.run_dir))
     np.testing.assert_allclose(s.head_cmd[s.policy_step], harness_run.truth.head_cmd_rad)
     np.testing.assert_allclose(s.t[s.policy_step], harness_run.truth.policy_t_s, atol=1e-9)
 
@@ -101,14 +101,58 @@ def test_policy_steps_and_head_swing_match_the_harness(harness_run):
 def test_cross_track_is_the_path_trackers(harness_run):
     from firmware_py.paths import PathTracker, parse_path
 
-    run = an.load_run(harness_run.run_dir)
-    res = an.compute(run)
-    tr = res["_plot"]["true"]
+    _res, analysis = summary.summarize(load.load_run(harness_run.run_dir))
+    d_p = analysis.true.track.d_p_m
     xy = np.array(harness_run.truth.xy)
     tracker = PathTracker(parse_path("line:y=0.5"), 5.0)
     tracker.reset(xy[0])
-    np.testing.assert_allclose(tr.d_p, [tracker.update(p).d_p_m for p in xy])
-    assert tr.d_p[0] == pytest.approx(-0.5, abs=0.01)  # started on y = 0, path at y = 0.5: right of it
+    np.testing.assert_allclose(d_p, [tracker.update(p).d_p_m for p in xy])
+    assert d_p[0] == pytest.approx(-0.5, abs=0.01)  # started on y = 0, path at y = 0.5: right of it
+
+
+def _copy_run(harness_run, tmp_path) -> Path:
+    d = tmp_path / "20260101T000000Z-abcdef"
+    shutil.copytree(harness_run.run_dir, d)
+    return d
+
+
+def _rewrite_ticks(run_dir: Path, change) -> None:
+    """The run's telemetry rewritten with change(message) applied to every /tick message."""
+    msgs = list(iter_telemetry(run_dir / "telemetry.mcap"))
+    (run_dir / "telemetry.mcap").unlink()
+    writer = TelemetryWriter(str(run_dir / "telemetry.mcap"))
+    for topic, t, msg in msgs:
+        writer.write(topic, t, change(msg) if topic == "/tick" else msg)
+    writer.close()
+
+
+@pytest.mark.parametrize("missing", ["policy_step", "new_fix"])
+def test_a_log_without_the_tick_flags_is_refused_in_one_line(harness_run, tmp_path, capsys, missing):
+    d = _copy_run(harness_run, tmp_path)
+    _rewrite_ticks(d, lambda m: {k: v for k, v in m.items() if k != missing})
+    assert an.main([str(d), "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "telemetry.mcap" in err and f"`{missing}`" in err
+
+
+def test_the_runs_config_is_read_by_the_config_loader(harness_run, tmp_path, capsys):
+    d = _copy_run(harness_run, tmp_path)
+    text = (d / "config.yaml").read_text()
+    (d / "config.yaml").write_text(text.replace("tick_hz:", "tick_hz: -1 #", 1))
+    assert an.main([str(d), "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "config.yaml" in err and "rates.tick_hz" in err
+    (d / "config.yaml").unlink()
+    assert an.main([str(d), "--no-plots"]) == 2
+    assert "config.yaml" in capsys.readouterr().err
+
+
+def test_a_robot_runs_config_may_name_files_that_are_not_here(harness_run, tmp_path):
+    """A robot's run is analysed on another machine: its marker map and policy paths need not exist here."""
+    d = _copy_run(harness_run, tmp_path)
+    text = (d / "config.yaml").read_text()
+    (d / "config.yaml").write_text(text.replace("marker_map_file: ", "marker_map_file: /nonexistent", 1))
+    assert load.load_run(d).config.localization.marker_map_file.startswith("/nonexistent")
 
 
 def test_truncated_run_is_analysed(harness_run, tmp_path):

@@ -1,8 +1,15 @@
-"""sim_harness.metrics on hand-made arrays: convergence, the figures after it, head swing."""
+"""sim_harness.metrics on hand-made arrays: convergence, the figures after it, head swing, run_summary."""
 import numpy as np
 import pytest
 
-from sim_harness.metrics import convergence_time_s, tracking_figures
+from firmware_py.paths import parse_path
+from sim_harness.metrics import (
+    NOMINAL_SPEED_M_S,
+    convergence_time_s,
+    run_summary,
+    track_path,
+    tracking_figures,
+)
 
 T = np.round(np.arange(0, 20.01, 0.1), 10)  # 0.1 s policy steps, 20 s
 
@@ -45,8 +52,6 @@ def test_head_swing_p95_is_the_95th_percentile_of_step_changes():
 def test_standing_still_on_the_path_is_not_converged():
     """DESIGN.md: within the band for 5 s is not enough; the head must also move along the path at ≥ half the
     nominal gait speed (the loophole the end-to-end actor found)."""
-    from sim_harness.metrics import NOMINAL_SPEED_M_S
-
     d = np.full_like(T, 0.02)
     still = tracking_figures(T, d, np.zeros_like(T), progress_m=np.zeros_like(T), reached_target=False)
     assert still["converged"] is False and still["speed_along_path_m_s"] == 0.0
@@ -59,3 +64,28 @@ def test_standing_still_on_the_path_is_not_converged():
     slow = np.where(T < 10.0, 0.4 * NOMINAL_SPEED_M_S * T, 0.4 * NOMINAL_SPEED_M_S * 10 + NOMINAL_SPEED_M_S * (T - 10))
     late = tracking_figures(T, d, np.zeros_like(T), progress_m=slow)
     assert 5.0 < late["convergence_time_s"] <= 10.0
+
+
+def test_run_summary_replays_the_path_tracker_from_the_first_point():
+    """A head driving along y = 0.05 at the nominal speed beside the path y = 0: 5 cm off throughout,
+    converged from the start, progress the distance driven."""
+    t = np.arange(101) * 0.1
+    xy = np.column_stack([NOMINAL_SPEED_M_S * t, np.full_like(t, 0.05)])
+    path = parse_path("line:y=0")
+    fig = run_summary(t, xy, np.zeros(11), path, 5.0, est_xy=[(x, y + 0.02) for x, y in xy], reached_target=False,
+                      pan_rad=[0.1, -0.3], marker_seen=[True, False, True, True])
+    assert fig["converged"] and fig["convergence_time_s"] == 0.0
+    assert fig["cross_track_mean_m"] == pytest.approx(0.05)
+    assert fig["progress_m"] == pytest.approx(NOMINAL_SPEED_M_S * 10.0)
+    assert fig["speed_along_path_m_s"] == pytest.approx(NOMINAL_SPEED_M_S)
+    assert fig["localization_error_mean_m"] == pytest.approx(0.02)
+    assert fig["pan_abs_max_rad"] == pytest.approx(0.3) and fig["marker_visible_frac"] == 0.75
+    assert fig["reached_target"] is False and fig["head_swing_p95_rad"] == 0.0
+    assert run_summary(t, xy, np.zeros(11), track=track_path(path, 5.0, xy)) == \
+        run_summary(t, xy, np.zeros(11), path, 5.0)
+
+
+def test_run_summary_without_a_single_position():
+    fig = run_summary([], [], [0.0, 0.2], parse_path("line:y=0"), 5.0)
+    assert not fig["converged"] and fig["cross_track_mean_m"] is None and fig["progress_m"] is None
+    assert fig["head_swing_p95_rad"] == pytest.approx(0.2)

@@ -30,7 +30,7 @@ from firmware_py.telemetry import (
 
 def tick_msg(i: int, t: float) -> dict:
     return {
-        "t_s": t, "tick": i, "state": "RUNNING", "frame_id": i // 2,
+        "t_s": t, "tick": i, "state": "RUNNING", "policy_step": i % 5 == 0, "new_fix": i % 2 == 0, "frame_id": i // 2,
         "detections": {"count": 1, "ids": [3], "used_id": 3, "decision_margin": 41.5, "reproj_err_px": 0.3,
                        "fix_age_s": 0.01},
         "head_pose": {"valid": True, "source": "marker", "x_m": 0.01 * i, "y_m": -0.2, "yaw_rad": 0.1},

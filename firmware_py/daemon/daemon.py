@@ -120,6 +120,8 @@ class Daemon:
         self._frozen_since_s: float | None = None
         self._overrun_since_s: float | None = None
         self._fix_stale = False
+        self.policy_step_ran = False  # this tick: controller.act ran (recorded in /tick for the analysis)
+        self.new_fix = False  # this tick: loc.update returned a new fix
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def open(self) -> None:
@@ -176,6 +178,7 @@ class Daemon:
         t = self.clock.now()
         p0 = self.perf()
         self.tick_index += 1
+        self.policy_step_ran = self.new_fix = False
         try:
             if self.stop_requested:
                 self.go_safe(self.stop_requested, code=0)
@@ -210,6 +213,7 @@ class Daemon:
             self.stats.frames += 1
             fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
             if fix is not None:
+                self.new_fix = True
                 self.stats.fixes += 1
                 self.fix = fix
                 self.track.update(fix.x_m, fix.y_m, fix.stamp_s)
@@ -496,6 +500,7 @@ class Daemon:
 
     def _policy_step(self, t: float) -> None:
         self.stats.policy_steps += 1
+        self.policy_step_ran = True
         xy = self.head_xy(t)
         self.path_state = ps = self.tracker.update(xy)
         if self.tracker.reached(xy, ps, self.cfg.task.goal_tolerance_m):
@@ -556,6 +561,8 @@ class Daemon:
             "t_s": t,
             "tick": self.tick_index,
             "state": self.sm.state.value,
+            "policy_step": self.policy_step_ran,
+            "new_fix": self.new_fix,
             "frame_id": self.frame_id,
             "detections": {"count": len(ids), "ids": ids, "used_id": None if fix is None else fix.marker_id,
                            "fix_age_s": None if fix is None else t - fix.stamp_s},

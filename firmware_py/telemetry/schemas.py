@@ -33,6 +33,8 @@ TICK_SCHEMA = {
         "t_s": {"type": "number", "description": "run time from the injected monotonic clock"},
         "tick": INT,
         "state": {"type": "string", "description": "daemon state machine state"},
+        "policy_step": {"type": "boolean", "description": "a controller step (controller.act) ran this tick"},
+        "new_fix": {"type": "boolean", "description": "the localizer returned a new head pose fix this tick"},
         "frame_id": {"type": ["integer", "null"], "description": "camera frame consumed this tick; null: none new"},
         "detections": _obj(
             "marker detections of the frame consumed this tick",

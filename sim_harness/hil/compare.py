@@ -13,16 +13,16 @@ import os
 import sys
 import tempfile
 
+from firmware_py.config import load_config
+from firmware_py.devices.dynamixel import PanCalibration
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
+from sim_harness.twins import Ax12aTwin
+
 FIGURES = ("cross_track_mean_m", "cross_track_p95_m", "progress_m", "marker_visible_frac",
            "localization_error_mean_m")
 
 
 def compare(path: str = "line:y=0.5", duration_s: float = 20.0, controller: str = "los") -> dict:
-    from firmware_py.config import load_config
-    from firmware_py.devices.dynamixel import PanCalibration
-    from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
-    from sim_harness.twins import Ax12aTwin
-
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, path=path, duration=duration_s)
     quiet = open(os.devnull, "w")
     lock = Harness(cfg, DEFAULT_CONFIG, None, False, quiet).run().summary
