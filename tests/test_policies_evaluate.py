@@ -3,8 +3,14 @@ import csv
 import json
 import os
 
+import numpy as np
+import pytest
+
+from firmware_py.paths import parse_path
 from policies import evaluate
 from policies.common import load_harness_config
+from sim_harness.envs.snake_env import SnakeEnv
+from sim_harness.metrics import track_path
 
 
 def test_suite_is_fixed_and_covers_hard_starts_and_the_papers_experiments():
@@ -15,8 +21,6 @@ def test_suite_is_fixed_and_covers_hard_starts_and_the_papers_experiments():
     hard = [c for c in a if c.group == "hard"]
     assert [c.kind for c in hard] == ["line"] * 3 + ["sine"] * 3 + ["circle"] * 3
     for c in hard:  # far off (1.5-2 m) or facing backwards, as the issue's hard starts
-        from firmware_py.paths import parse_path
-
         proj = parse_path(c.path).project(c.start[:2])
         facing = abs((c.start[2] - proj.tangent_yaw_rad + 3.14159) % 6.28318 - 3.14159)
         # the offset is taken at the path's point near x = 0: a sine's bend or a circle's centre can bring
@@ -79,3 +83,17 @@ def test_report_checks_each_target_against_its_threshold():
     summary[0].update(kinds(0.02))  # 1.18 × LOS
     met = {name: ok for name, _, ok in targets(learning, {"summary": summary})}
     assert met["cross-track mean after convergence ≤ 1.1 × tuned LOS's on every path kind"] is False
+
+
+def test_run_case_figures_are_run_summarys_on_the_environments_own_track():
+    """run_case replays the path tracker over the head trajectory (metrics.run_summary): the same d_p and
+    progress the environment tracked while it ran."""
+    cfg = evaluate.eval_config(load_harness_config())
+    controller, mode = evaluate.load_controller("los", "los", cfg)
+    case = evaluate.PAPER_EXPERIMENTS[0]
+    row, traj = evaluate.run_case(controller, SnakeEnv(mode, config=cfg), case)
+    track = track_path(parse_path(case.path), case.target_distance_m, traj.xy)
+    np.testing.assert_allclose(track.d_p_m, traj.d_p_m, atol=1e-12)
+    np.testing.assert_allclose(track.progress_m, traj.progress_along_m, atol=1e-12)
+    assert row["progress_m"] == pytest.approx(traj.progress_m, abs=1e-12)
+    assert row["reached_target"] is traj.success is True
