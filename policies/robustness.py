@@ -28,12 +28,12 @@ import csv
 import dataclasses
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
 import time
 import zlib
-import signal
 from multiprocessing import get_context
 
 import numpy as np
