@@ -1,6 +1,6 @@
 """One run (from the robot or the harness) into plots and a summary JSON.
 
-    python -m sim_harness.analysis.analyze RUN_DIR [--out DIR] [--path SPEC] [--target-distance M]
+    python -m sim_harness.analysis.analyze RUN_DIR [--out DIR] [--path SPEC] [--target-distance M] [--no-plots]
 
 RUN_DIR is a run directory (<UTC stamp>-<hex>/ with telemetry.mcap, config.yaml, ...), its telemetry.mcap,
 or a directory of runs (logs/, runs/): then the run `latest` names, else the newest. Output (default
