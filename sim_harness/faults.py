@@ -199,7 +199,7 @@ class FaultScheduler:
         hide = [f for f in active if f.kind == "marker_occlusion"]
         ids = None if any(f.marker_id is None for f in hide) else {f.marker_id for f in hide}
         if hide:
-            if ids is None and cam.occluded != frozenset(cam.tag_ids) or ids is not None and cam.occluded != ids:
+            if (ids is None and cam.occluded != frozenset(cam.tag_ids)) or (ids is not None and cam.occluded != ids):
                 cam.occlude(ids)
         elif cam.occluded:
             cam.unocclude()

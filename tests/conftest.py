@@ -4,7 +4,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
-from pathlib import Path  # noqa: E402
+from pathlib import Path
 
 # shared/ lies beside the repository (CI copies it there); /work/shared on developers' machines.
 _REPO = Path(__file__).resolve().parents[1]

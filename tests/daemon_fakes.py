@@ -13,7 +13,12 @@ from firmware_py.config import load_config
 from firmware_py.devices.base import Camera, DeviceTimeout, Frame, JointBus, PanAxis, PanStatus
 from firmware_py.localization.intrinsics import CameraIntrinsics, write_intrinsics
 from firmware_py.localization.marker_map import load_marker_map
-from firmware_py.localization.synthetic import TagPlacement, camera_pose_world, render_tags, tag_pose_in_camera
+from firmware_py.localization.synthetic import (
+    TagPlacement,
+    camera_pose_world,
+    render_tags,
+    tag_pose_in_camera,
+)
 
 HARNESS_YAML = "sim_harness/configs/harness.yaml"
 INTR = CameraIntrinsics(fx=300.0, fy=300.0, cx=160.0, cy=120.0, width=320, height=240)

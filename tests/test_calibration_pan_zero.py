@@ -21,8 +21,8 @@ from firmware_py.devices.dynamixel.ax12a_table import TICKS_PER_RAD
 from firmware_py.localization.detector import TagDetector
 from firmware_py.localization.intrinsics import CameraIntrinsics, write_intrinsics
 from sim_harness import model as sim
-from sim_harness.twins.camera import RenderedCamera
 from sim_harness.twins import Ax12aTwin
+from sim_harness.twins.camera import RenderedCamera
 
 pytestmark = pytest.mark.render
 

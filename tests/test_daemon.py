@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import structlog
 
-from firmware_py.controllers.base import ControlOutput, Controller
+from firmware_py.controllers.base import Controller, ControlOutput
 from firmware_py.controllers.gait_only import PlainGait
 from firmware_py.daemon.clock import SimClock
 from firmware_py.daemon.daemon import Daemon, Devices

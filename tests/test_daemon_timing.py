@@ -98,7 +98,6 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
 
         def update(self, frame, pan_rad, head_yaw_prior=None):
             self.pans.append((frame.stamp_s, pan_rad))
-            return None
 
         def last_detection_ids(self):
             return []

@@ -50,7 +50,7 @@ def bus(twin):
 
 
 def test_hs5585mh_scale():
-    assert HS5585MH_US_PER_RAD == pytest.approx(725.3, abs=0.1)
+    assert pytest.approx(725.3, abs=0.1) == HS5585MH_US_PER_RAD
 
 
 def test_send_angles_is_one_write_of_one_command(bus, twin):

@@ -11,8 +11,8 @@ from firmware_py.daemon.clock import SimClock
 from firmware_py.devices.maestro import JointCalibration
 from sim_harness import model as sim
 from sim_harness.__main__ import main
-from sim_harness.twins.camera import RenderedCamera, jittered_camera
 from sim_harness.harness import DEFAULT_CONFIG, Harness, _sim_calibrations, run_harness, with_overrides
+from sim_harness.twins.camera import RenderedCamera, jittered_camera
 
 
 @pytest.mark.parametrize("spec, words", [

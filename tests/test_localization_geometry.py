@@ -117,7 +117,7 @@ def test_pan_command_wraps_then_clamps(beta, head, expected):
 
 
 def test_pan_limit_is_140_degrees():
-    assert PAN_LIMIT_RAD == pytest.approx(2.443, abs=1e-3)
+    assert pytest.approx(2.443, abs=1e-3) == PAN_LIMIT_RAD
     assert pan_command_rad(math.pi, 0.0, limit_rad=1.0) == -1.0  # wrap(π) = −π, then clamped
 
 

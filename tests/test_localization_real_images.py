@@ -17,8 +17,7 @@ import numpy as np
 import pytest
 
 from firmware_py.localization import CameraIntrinsics, TagDetector, detect_cli
-
-from tests.conftest import EXTERNAL_DIR  # noqa: E402  (shared/ beside the repo in CI)
+from tests.conftest import EXTERNAL_DIR
 
 DATA = EXTERNAL_DIR / "apriltag-rotation"
 INTR = CameraIntrinsics(329.8729619143081, 332.94611303946357, 528.0, 396.0, (), 1056, 792)

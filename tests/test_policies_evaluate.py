@@ -29,7 +29,7 @@ def test_suite_is_fixed_and_covers_hard_starts_and_the_papers_experiments():
         if c.name == "line_far_away":  # heading away from the path: d_p and the heading error share a sign
             err = (c.start[2] - proj.tangent_yaw_rad + 3.14159) % 6.28318 - 3.14159
             assert err * proj.d_p_m > 0
-    assert ("line:y=0", (0.0, -0.9, 0.0)) == (a[-2].path, a[-2].start)
+    assert (a[-2].path, a[-2].start) == ("line:y=0", (0.0, -0.9, 0.0))
     assert a[-1].path == "circle:r=2" and a[-1].start[:2] == (-0.25, 2.0)
 
 
@@ -64,7 +64,7 @@ def test_report_checks_each_target_against_its_threshold():
     learning = {"hierarchical": {"final_return": 180.0, "final_return_std": 5.0, "timesteps": 1_000_000,
                                  "wall_1M_s": 280.0, "steps_per_s": 3600.0, "seeds": [1, 2, 3]},
                 "end_to_end": {"final_return": 50.0, "timesteps": 1_000_000, "seeds": [1, 2, 3]}}
-    kinds = lambda v: {f"cross_track_mean_{k}_m": v for k in ("line", "sine", "circle")}  # noqa: E731
+    kinds = lambda v: {f"cross_track_mean_{k}_m": v for k in ("line", "sine", "circle")}
     summary = [{"controller": "hierarchical", "cross_track_mean_m": 0.02, "converged_frac": 1.0,
                 "converged_frac_hard": 1.0, "success_frac": 1.0, "head_swing_p95_rad": 0.08,
                 "convergence_time_median_s": 8.0, "speed_mean_m_s": 0.20, **kinds(0.0175)},

@@ -33,7 +33,7 @@ class ControlOutput:
     gait_offset_rad: float | None = None
     joint_angles_rad: np.ndarray | None = None
 
-    def check_finite(self) -> "ControlOutput":
+    def check_finite(self) -> ControlOutput:
         values = [self.gait_offset_rad] if self.gait_offset_rad is not None else list(self.joint_angles_rad)
         if not all(math.isfinite(float(v)) for v in values):
             raise ControllerFault(f"controller output is not finite: {values}")

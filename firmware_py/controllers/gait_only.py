@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from firmware_py.controllers.base import ControlInput, ControlOutput, Controller
+from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
 
 
 class PlainGait(Controller):

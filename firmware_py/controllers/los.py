@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from firmware_py.angles import wrap_angle
-from firmware_py.controllers.base import ControlInput, ControlOutput, Controller
+from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
 from firmware_py.gait import mean_link_yaw
 from firmware_py.schema import spec
 

@@ -8,9 +8,14 @@ import os
 
 import numpy as np
 
-from firmware_py.controllers.base import ControlInput, ControlOutput, Controller, ControllerFault
-from firmware_py.controllers.policy_card import (ACTION_KINDS, CARD_METADATA_KEY, Expectation, card_layout,
-                                                 check_card)
+from firmware_py.controllers.base import ControlInput, Controller, ControllerFault, ControlOutput
+from firmware_py.controllers.policy_card import (
+    ACTION_KINDS,
+    CARD_METADATA_KEY,
+    Expectation,
+    card_layout,
+    check_card,
+)
 from firmware_py.observation import LAYOUTS
 
 

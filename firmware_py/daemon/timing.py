@@ -19,8 +19,7 @@ class TickTimes:
     def add(self, ms: float) -> None:
         self.counts[min(N_BINS - 1, max(0, int(ms / BIN_MS)))] += 1
         self.n += 1
-        if ms > self.max_ms:
-            self.max_ms = ms
+        self.max_ms = max(self.max_ms, ms)
 
     def percentile(self, q: float) -> float:
         """The q-th percentile (ms), to the upper edge of its 10 µs bin; 0 before the first tick."""

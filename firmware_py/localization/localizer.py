@@ -14,7 +14,6 @@ from .intrinsics import CameraIntrinsics, load_intrinsics
 from .marker_map import MarkerMap, load_marker_map
 from .pan_aim import search_pan_angle
 
-
 EXPECTED_SLACK_PX = 48.0  # tags this far outside the predicted view are searched too, if the found ones say so
 
 
