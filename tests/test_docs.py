@@ -72,6 +72,11 @@ THIRD_PARTY_NAMES = {
     "VideoCapture",  # OpenCV
     # systemd directives that docs/operations.md explains the unit leaves out on purpose
     "DeviceAllow", "PrivateDevices", "ProtectClock", "MemoryDenyWriteExecute",
+    "mj_step",  # MuJoCo's step function
+    "select",  # the system call the pan driver's port handler sleeps in
+    "ASYNC_LOW_LATENCY",  # the Linux serial flag set_low_latency sets
+    "DICT_4X4_50",  # an OpenCV aruco dictionary (the charuco default)
+    "JOURNAL_STREAM",  # the environment variable systemd sets
 }
 
 
@@ -491,6 +496,31 @@ def test_class_names_in_the_docs_exist():
         if m and m.group(1) not in defined | THIRD_PARTY_NAMES | {"None", "False", "True"} \
                 and not re.search(f"^{m.group(1)}=", unit, re.M):
             bad.append(f"{ref.where()}: {m.group(1)} is defined nowhere")
+    assert not bad, "\n".join(bad)
+
+
+def test_functions_and_constants_in_the_docs_exist():
+    """A span that is a call (`give_up_reason(t)`, `build_model(marker_map=None, *, timestep_s=None) -> MjModel`)
+    names a function or method of the packages; one in CAPITALS (`HEARTBEAT_MISSES`) a name assigned there or
+    a variable of the Makefile."""
+    defs, assigned = set(), set()
+    for p in tracked():
+        if p.endswith(".py") and p.split("/")[0] in PACKAGES + ("tools",):
+            assigned |= top_level_names(p)
+            for node in ast.walk(tree(p)):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                    defs.add(node.name)
+                elif isinstance(node, ast.Assign):
+                    assigned.update(getattr(t, "id", getattr(t, "attr", None)) for t in node.targets)
+    assigned |= makefile()[1]
+    bad = []
+    for ref in spans_all():
+        call = re.fullmatch(r"([a-z_][a-z0-9_]*)\(.*\)(?:\s*->.*)?", ref.text)
+        if call and call.group(1) not in defs | THIRD_PARTY_NAMES:
+            bad.append(f"{ref.where()}: no function or method {call.group(1)}")
+        const = re.fullmatch(r"([A-Z][A-Z0-9_]{3,})", ref.text)
+        if const and const.group(1) not in assigned | THIRD_PARTY_NAMES:
+            bad.append(f"{ref.where()}: {const.group(1)} is assigned nowhere")
     assert not bad, "\n".join(bad)
 
 
