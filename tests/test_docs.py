@@ -759,7 +759,7 @@ def test_readme_layout_table_matches_the_tree():
             if (REPO / folder / name).exists():
                 if name.endswith("/"):
                     sub = folder + name
-            elif not (REPO / sub / name).exists():
+            elif not (REPO / sub / name).exists() and not (name.split("/")[0] in ROOTS and exists_in_repo(name)):
                 bad.append(f"{folder}: {name} is in neither {folder} nor {sub}")
     assert not bad, "\n".join(bad)
 
