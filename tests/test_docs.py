@@ -577,6 +577,16 @@ def test_python_commands_in_the_docs_run():
     assert not bad, "commands in the docs that do not exist:\n" + "\n".join(bad)
 
 
+def test_options_in_the_docs_exist():
+    """An option written on its own (`--harness-subset`, `--knobs K,K`) is an option of some command here."""
+    source = "\n".join(_package_source(top) for top in PACKAGES + ("tools",))
+    source += (REPO / "Makefile").read_text(encoding="utf-8")
+    bad = [f"{ref.where()}: {flag} is an option of no command"
+           for ref in spans_all() if not ref.text.startswith(("python", ".venv", "make", "pytest", "ray", "rsync"))
+           for flag in re.findall(r"(?<![\w-])(--[a-z][\w-]*)", ref.text) if flag not in source]
+    assert not bad, "\n".join(bad)
+
+
 @functools.cache
 def makefile() -> tuple[set[str], set[str]]:
     text = (REPO / "Makefile").read_text(encoding="utf-8")
@@ -735,6 +745,42 @@ def test_key_tables_list_the_config_section():
             for key in sorted(expected - listed):
                 bad.append(f"{doc}:{line}: the table leaves out {section}.{key}")
     assert seen >= 3
+    assert not bad, "\n".join(bad)
+
+
+SHIPPED_CONFIGS = ("firmware_py/configs/robot.yaml", "sim_harness/configs/harness.yaml")
+
+
+def test_key_tables_give_the_shipped_values():
+    """A key table with a `value` column under a heading saying "both configs" (or "both shipped configs") gives
+    the value both shipped configs set."""
+    from firmware_py.config import load_config
+
+    configs = [load_config(str(REPO / p), require_files=False) for p in SHIPPED_CONFIGS]
+    bad, seen = [], 0
+    for doc in DOC_FILES:
+        text = doc_text(doc)
+        for line, heading, header, rows in _tables(doc):
+            if header[0].lower() != "key" or "value" not in [h.lower() for h in header]:
+                continue
+            section = next((c.rstrip(":") for c in re.findall(r"`([^`]+)`", heading)
+                            if c.rstrip(":").split(".")[0] in CONFIG_SECTIONS), None)
+            above = text[text.index(heading):].split("\n|")[0]
+            if section is None or not re.search(r"both (shipped )?configs", heading + above):
+                continue
+            seen += 1
+            col = [h.lower() for h in header].index("value")
+            for r in rows:
+                key, value = _first_code(r[0]), r[col].strip()
+                for cfg, path in zip(configs, SHIPPED_CONFIGS):
+                    node = cfg
+                    for part in f"{section}.{key}".split("."):
+                        node = getattr(node, part)
+                    want = str(node).lower() if isinstance(node, bool) else node
+                    got = value.lower() if isinstance(node, bool) else float(value)
+                    if got != want:
+                        bad.append(f"{doc}:{line}: {section}.{key} = {value} in the table, {node!r} in {path}")
+    assert seen >= 2
     assert not bad, "\n".join(bad)
 
 
