@@ -748,6 +748,21 @@ def test_key_tables_list_the_config_section():
     assert not bad, "\n".join(bad)
 
 
+def test_api_sections_list_the_module():
+    """A section titled `API (path.py)` names every public function and class of that file, and nothing else."""
+    seen = 0
+    for doc in DOC_FILES:
+        for m in re.finditer(r"^## API \(([\w/]+\.py)\)\n(.*?)(?=^#|\Z)", doc_text(doc), re.S | re.M):
+            seen += 1
+            path, body = m.group(1), m.group(2)
+            public = {n.name for n in tree(path).body if isinstance(n, (ast.FunctionDef, ast.ClassDef))
+                      and not n.name.startswith("_")}
+            named = {re.match(r"\w+", c).group(0) for c in re.findall(r"`([^`]+)`", body) if re.match(r"\w+", c)}
+            assert not public - named, f"{doc}: the API of {path} leaves out {sorted(public - named)}"
+            assert not named - public, f"{doc}: {path} has no {sorted(named - public)}"
+    assert seen >= 1
+
+
 SHIPPED_CONFIGS = ("firmware_py/configs/robot.yaml", "sim_harness/configs/harness.yaml")
 
 
