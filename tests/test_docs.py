@@ -763,6 +763,31 @@ def test_api_sections_list_the_module():
     assert seen >= 1
 
 
+def test_signatures_in_code_blocks_match():
+    """`Class(arg, *, kw=default, ...)` written in a fenced block, for a firmware_py class: every parameter it
+    names is one of the constructor's (the docs' signature blocks of the drivers)."""
+    import inspect
+
+    seen, bad = 0, []
+    for doc in DOC_FILES:
+        for start, body in fenced_blocks(doc):
+            text = re.sub(r"\n\s+", " ", body)  # a signature continued on the next lines
+            for m in re.finditer(r"^([A-Z]\w+)\(([^()]*(?:\([^()]*\)[^()]*)*)\)", text, re.M):
+                homes = [p for p, _ in classes().get(m.group(1), []) if p.startswith("firmware_py/")]
+                if not homes:
+                    continue
+                cls = getattr(importlib.import_module(homes[0][:-3].replace("/", ".")), m.group(1))
+                params = set(inspect.signature(cls).parameters)
+                args = re.sub(r"\([^()]*\)|\[[^\]]*\]", "", m.group(2))
+                names = [a.split("=")[0].strip() for a in args.split(",")]
+                seen += 1
+                for name in names:
+                    if re.fullmatch(r"[a-z_]\w*", name) and name not in params:
+                        bad.append(f"{doc}:{start}: {m.group(1)} has no parameter {name!r} ({sorted(params)})")
+    assert seen >= 4
+    assert not bad, "\n".join(bad)
+
+
 SHIPPED_CONFIGS = ("firmware_py/configs/robot.yaml", "sim_harness/configs/harness.yaml")
 
 
