@@ -788,6 +788,22 @@ def test_signatures_in_code_blocks_match():
     assert not bad, "\n".join(bad)
 
 
+def test_systemd_settings_in_the_docs_match_the_unit():
+    """`Directive=value` for a directive the unit or its drop-ins set is what they set."""
+    files = [p for p in tracked() if p.startswith("systemd/") and not p.endswith(".sh")]
+    lines = {ln.strip() for p in files for ln in (REPO / p).read_text(encoding="utf-8").splitlines()}
+    directives = {ln.split("=")[0] for ln in lines if "=" in ln and not ln.startswith("#")}
+    bad, seen = [], 0
+    for ref in spans_all():
+        m = re.fullmatch(r"([A-Z]\w+)=([\w@:.\- ]+)", ref.text)
+        if m and m.group(1) in directives:
+            seen += 1
+            if ref.text not in lines:
+                bad.append(f"{ref.where()}: the unit does not set {ref.text}")
+    assert seen >= 10
+    assert not bad, "\n".join(bad)
+
+
 SHIPPED_CONFIGS = ("firmware_py/configs/robot.yaml", "sim_harness/configs/harness.yaml")
 
 
