@@ -866,6 +866,13 @@ def test_readme_layout_table_matches_the_tree():
     assert not bad, "\n".join(bad)
 
 
+def test_every_doc_page_is_in_the_readme_read_column():
+    read = " ".join(r[2] if len(r) > 2 else "" for r in
+                    next(rows for _, h, _, rows in _tables("README.md") if h.strip("# ").lower() == "what is where"))
+    missing = [d for d in DOC_FILES if d.startswith("docs/") and f"`{d}`" not in read]
+    assert not missing, f"pages no row of README.md's 'What is where' table points to: {missing}"
+
+
 def test_readme_states_the_import_contract():
     config = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["importlinter"]
     contracts = config["contracts"]
