@@ -248,7 +248,7 @@ class Config:
 
     @property
     def ticks_per_policy_step(self) -> int:
-        return int(round(self.rates.policy_period_s * self.rates.tick_hz))
+        return round(self.rates.policy_period_s * self.rates.tick_hz)
 
     def replace(self, **sections) -> Config:
         return dataclasses.replace(self, **sections)
@@ -298,7 +298,7 @@ class _Loader:
     def value(self, typ, meta, raw, key):
         origin = typing.get_origin(typ)
         if origin in (typing.Union, types.UnionType):
-            inner = [a for a in typing.get_args(typ) if a is not type(None)][0]
+            inner = next(a for a in typing.get_args(typ) if a is not type(None))
             return None if raw is None else self.value(inner, meta, raw, key)
         if dataclasses.is_dataclass(typ):
             return self.build(typ, raw, key + ".")

@@ -154,10 +154,10 @@ def main(argv=None) -> dict:
 
 def plot(rows, png: str) -> None:
     """Figure 2: per method the mean over seeds of the curve, the band between the seeds' min and max."""
-    import matplotlib  # heavy, optional (sim extra): only the plot needs it, and Agg must be chosen first
+    import matplotlib  # noqa: PLC0415 - heavy, optional (sim extra): only the plot needs it, Agg is chosen first
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - only after the backend is chosen
 
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     for i, method in enumerate(dict.fromkeys(r[0] for r in rows)):

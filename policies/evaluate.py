@@ -136,8 +136,9 @@ class StochasticSB3(Controller):
     """
 
     def __init__(self, run_dir: str, seed: int = 0):
-        import torch
-        from stable_baselines3 import PPO
+        # heavy (train extra): only this evaluation of a training run needs them, not the suite's other controllers
+        import torch  # noqa: PLC0415
+        from stable_baselines3 import PPO  # noqa: PLC0415
 
         run = read_json(os.path.join(run_dir, "run.json"), "the run.json policies.train writes")
         if not isinstance(run, dict) or run.get("method") not in METHODS:
@@ -152,7 +153,7 @@ class StochasticSB3(Controller):
         torch.manual_seed(seed)
 
     def reset(self) -> None:
-        import torch
+        import torch  # noqa: PLC0415 - heavy (train extra), see __init__
 
         torch.manual_seed(self.seed)
 
@@ -355,10 +356,10 @@ def write_outputs(rows, summary, out_dir: str, extra: dict | None = None) -> Non
 
 def plot_case(trajs: dict, case: Case, path_png: str, title: str) -> None:
     """Like the paper's Figures 3-5: the desired path and every controller's head trajectory; d_p below."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - heavy, optional (sim extra): only the plot needs it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - only after the backend is chosen
 
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6.4, 7.2), gridspec_kw={"height_ratios": [3, 1.3]})
     path = parse_path(case.path)
@@ -407,10 +408,10 @@ def plot_all(trajs: dict, cases: list[Case], out_dir: str, only=("hierarchical",
 
 def plot_suite(trajs: dict, cases: list[Case], png: str) -> None:
     """Every run of the suite in one grid (no choosing): desired path and each controller's head trajectory."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - heavy, optional (sim extra): only the plot needs it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - only after the backend is chosen
 
     cols = 5
     rows = (len(cases) + cols - 1) // cols

@@ -229,9 +229,8 @@ def run_config(run: dict, n_obs: int):
 
 def export_run(run_dir: str, out_path: str) -> dict:
     """Export a run directory written by policies.train (model.zip, vecnormalize.pkl, run.json, summary.json)."""
-    from stable_baselines3 import (
-        PPO,  # heavy, and only here: report.py imports this module for its card helpers
-    )
+    # heavy, and only here: report.py imports this module for its card helpers
+    from stable_baselines3 import PPO  # noqa: PLC0415
 
     with open(os.path.join(run_dir, "run.json")) as f:
         run = json.load(f)

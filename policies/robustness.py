@@ -352,10 +352,10 @@ def plot_knobs(summary: list[dict], settings: list[Setting], cfg: Config, png: s
     """One column per knob: cross-track (top) and convergence time (bottom) at the knob's edges, one line per
     controller, and nominal at the knob's nominal value. For a physics knob nominal lies on the line; for a camera
     knob it is a hollow marker off the line: nominal observes the true pose, every camera setting the estimate."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - heavy, optional (sim extra): only the plot needs it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - only after the backend is chosen
 
     knobs = list(dict.fromkeys(s.knob for s in settings if s.group == "edge"))
     if not knobs:

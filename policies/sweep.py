@@ -111,14 +111,14 @@ def run_trial(spec: dict) -> dict:
 
 
 def _tune_trainable(config: dict) -> None:
-    from ray import tune  # heavy (ray): only the sweep's trials need it
+    from ray import tune  # noqa: PLC0415 - heavy (ray): only the sweep's trials need it
 
     tune.report(run_trial(config["spec"]))
 
 
 def run_sweep(specs: list[dict], out: str, cpus_per_trial: float = 1.0) -> list[dict]:
-    import ray  # heavy: imported when a sweep starts, not when its arguments are checked
-    from ray import tune
+    import ray  # noqa: PLC0415 - heavy: imported when a sweep starts, not when its arguments are checked
+    from ray import tune  # noqa: PLC0415
 
     if not ray.is_initialized():
         if os.environ.get("RAY_ADDRESS"):

@@ -12,7 +12,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 def _register() -> None:
     try:
-        import gymnasium
+        import gymnasium  # noqa: PLC0415 - optional (sim extra), and lazy: see the docstring
     except ImportError:  # the twins work without the sim extra
         return
     for env_id, mode in (("SnakeHierarchical-v0", "hierarchical"), ("SnakeEndToEnd-v0", "end_to_end")):

@@ -153,8 +153,8 @@ class Harness:
         self.bus_twin = None if "joints" in self.hil else MaestroTwin(
             crc_enabled=cfg.devices.joints.crc, link_path=os.path.join(self._link_dir, "maestro"),
             **maestro_board_settings(cfg))
-        pan_port = (self.hil["pan"] if "pan" in self.hil else self.pan_twin).port_path
-        joints_port = (self.hil["joints"] if "joints" in self.hil else self.bus_twin).port_path
+        pan_port = self.hil.get("pan", self.pan_twin).port_path
+        joints_port = self.hil.get("joints", self.bus_twin).port_path
         h = cfg.harness
         self.joint_zero_errors_rad = joint_zero_errors_rad(self.perturb, seed=h.seed)
         self.sim_cals = _sim_calibrations(cfg, self.joint_zero_errors_rad)

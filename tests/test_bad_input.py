@@ -423,7 +423,7 @@ def test_every_numeric_config_key_refuses_non_finite(bad):
 
 def test_harness_start_needs_three_numbers():
     base = yaml.safe_load(HARNESS_YAML.read_text())
-    with pytest.raises(ConfigError, match="harness.start"):
+    with pytest.raises(ConfigError, match=r"harness\.start"):
         load_config_dict(_with(base, "harness.start", [0.0, 1.0]), str(HARNESS_YAML))
 
 

@@ -24,7 +24,7 @@ def test_batched_and_single_env_give_the_same_trajectory():
     actions = rng.uniform(-0.4, 0.4, (40, len(SPECS), 1))
     batched = BatchedSnakeEnv(len(SPECS), "hierarchical", nthread=2)
     singles = [SnakeEnv("hierarchical") for _ in SPECS]
-    obs_b, _ = batched.reset(seed=0)
+    _obs_b, _ = batched.reset(seed=0)
     for i, (spec, start) in enumerate(zip(SPECS, starts)):  # the same task in both
         batched.batch.reset(i, type(batched.batch.tasks[i])(spec, start, 4.5))
         singles[i].reset(seed=0, options={"path": spec, "start": start, "target_distance_m": 4.5})
@@ -44,7 +44,7 @@ def test_autoreset_returns_the_final_observation_and_starts_a_new_episode():
     env.reset(seed=1, options={"path": "line:y=2.9", "start": (0.0, 0.0, 0.0)})  # 2.9 m off: a hard right turn
     # leaves the 3 m band soon
     for _ in range(300):
-        obs, reward, term, trunc, info = env.step(np.full((4, 1), -0.4))
+        obs, _reward, term, trunc, info = env.step(np.full((4, 1), -0.4))
         if np.any(term | trunc):
             break
     done = np.flatnonzero(term | trunc)

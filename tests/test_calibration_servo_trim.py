@@ -93,7 +93,7 @@ def test_guided_trim_writes_neutral_and_direction(tmp_path, twin):
     assert not tech.answers
 
     # The swings of joint 1: +, 0, −, 0 twice around 1500 µs (quarter-µs on the wire), the others held at 1500.
-    swing = [p for p in tech.pauses[:8]]
+    swing = list(tech.pauses[:8])
     expected_j1 = [1500 + SWING_US, 1500, 1500 - SWING_US, 1500] * 2
     assert [round(p[0] * 4) for p in swing] == [round(v * 4) for v in expected_j1]
     assert all(p[1:] == [1500.0] * 7 for p in swing)

@@ -39,7 +39,7 @@ def make(tmp_path, controller=None, **task):
 
 
 def run_for(d, clock, seconds):
-    for _ in range(int(round(seconds * d.cfg.rates.tick_hz))):
+    for _ in range(round(seconds * d.cfg.rates.tick_hz)):
         if d.finished:
             break
         d.tick()
@@ -51,7 +51,7 @@ def states(rec):
 
 
 def test_startup_straightens_then_acquires_then_follows(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, _cam, pan, joints, rec = make(tmp_path)
     run_for(d, clock, 0.1)
     assert d.sm.state == State.STARTUP and np.all(joints.sent[-1] == 0) and pan.torque_on
     run_for(d, clock, 0.5)
@@ -66,7 +66,7 @@ def test_startup_straightens_then_acquires_then_follows(tmp_path):
 
 
 def test_lost_marker_slows_then_stops_and_searches_then_gives_up_safely(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, cam, pan, joints, _rec = make(tmp_path)
     run_for(d, clock, 2.5)
     assert d.sm.state == State.FOLLOW
     cam.blind = True
@@ -84,7 +84,7 @@ def test_lost_marker_slows_then_stops_and_searches_then_gives_up_safely(tmp_path
 
 
 def test_nan_from_the_controller_puts_the_robot_in_the_safe_state(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path, controller=NanAfter(steps=3))
+    d, clock, _cam, pan, joints, rec = make(tmp_path, controller=NanAfter(steps=3))
     run_for(d, clock, 3.0)
     assert d.sm.state == State.SAFE and d.exit_code == 1
     assert ("follow", "fault") in states(rec) and ("fault", "safe") in states(rec)
@@ -93,7 +93,7 @@ def test_nan_from_the_controller_puts_the_robot_in_the_safe_state(tmp_path):
 
 
 def test_a_device_error_in_the_loop_is_a_fault_not_a_crash(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, _cam, _pan, joints, rec = make(tmp_path)
     joints.fail_after = 60
     run_for(d, clock, 3.0)
     assert d.sm.state == State.SAFE and d.summary()["faults"] == {"device": 1}
@@ -102,13 +102,13 @@ def test_a_device_error_in_the_loop_is_a_fault_not_a_crash(tmp_path):
 
 
 def test_goal_reached_stops_at_the_target(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path, target_distance_m=0.05, goal_tolerance_m=0.1)
+    d, clock, _cam, _pan, joints, _rec = make(tmp_path, target_distance_m=0.05, goal_tolerance_m=0.1)
     run_for(d, clock, 2.0)
     assert d.sm.state == State.GOAL and d.exit_code == 0 and np.all(joints.sent[-1] == 0)
 
 
 def test_stop_request_goes_safe_within_one_tick(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, _cam, _pan, joints, _rec = make(tmp_path)
     run_for(d, clock, 2.0)
     d.request_stop("signal SIGTERM")
     d.tick()
@@ -116,7 +116,7 @@ def test_stop_request_goes_safe_within_one_tick(tmp_path):
 
 
 def test_every_tick_is_recorded_with_the_telemetry_fields(tmp_path):
-    d, clock, cam, pan, joints, rec = make(tmp_path)
+    d, clock, _cam, _pan, _joints, rec = make(tmp_path)
     run_for(d, clock, 1.0)
     assert len(rec.ticks) == d.tick_index == 50
     last = rec.ticks[-1]

@@ -171,7 +171,7 @@ def test_not_open():
 
 
 def test_limits_outside_servo_range_rejected_at_construction():
-    with pytest.raises(ValueError, match="outside 0..1023"):
+    with pytest.raises(ValueError, match=r"outside 0\.\.1023"):
         Ax12aPanAxis("/dev/null", max_angle_rad=math.radians(160))
     with pytest.raises(ValueError, match="direction"):
         PanCalibration(direction=0)

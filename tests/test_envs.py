@@ -138,7 +138,8 @@ def test_episode_terminates_when_the_head_strays_off_track():
     for step in range(400):
         *_, term, trunc, info = env.step(np.array([-0.4], dtype=np.float32))  # tight right-hand circles
         if term or trunc:
+            ended_at = step
             break
     assert term and not trunc and not info["is_success"]
     assert abs(info["d_p_m"]) > env.unwrapped.cfg.sim.off_track_m
-    assert step < env.unwrapped.max_steps - 1
+    assert ended_at < env.unwrapped.max_steps - 1

@@ -35,7 +35,7 @@ def _wait_for_ticks(root: Path, proc, timeout_s=60.0) -> Path:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         assert proc.poll() is None, "the harness exited early"
-        runs = [p for p in root.glob("*/telemetry.mcap")]
+        runs = list(root.glob("*/telemetry.mcap"))
         if runs and read_telemetry(runs[0], "/tick"):
             return runs[0].parent
         time.sleep(0.1)

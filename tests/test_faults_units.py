@@ -110,12 +110,12 @@ def test_crc_mode_rejects_a_corrupted_frame_and_flags_it(crc_bus):
 
 
 def test_crc_setting_that_does_not_match_the_board_fails_open_with_a_hint():
-    with MaestroTwin(crc_enabled=False, **ROBOT_BOARD) as twin:
-        with pytest.raises(DeviceConfigError, match="is 'Enable CRC' set on the board"):
-            MaestroJointBus(twin.port_path, CALS, crc=True).open()
-    with MaestroTwin(crc_enabled=True, **ROBOT_BOARD) as twin:
-        with pytest.raises(DeviceNotFound, match="set devices.joints.crc: true"):
-            MaestroJointBus(twin.port_path, CALS, crc=False, reply_timeout_s=0.05).open()
+    with (MaestroTwin(crc_enabled=False, **ROBOT_BOARD) as twin,
+          pytest.raises(DeviceConfigError, match="is 'Enable CRC' set on the board")):
+        MaestroJointBus(twin.port_path, CALS, crc=True).open()
+    with (MaestroTwin(crc_enabled=True, **ROBOT_BOARD) as twin,
+          pytest.raises(DeviceNotFound, match=r"set devices\.joints\.crc: true")):
+        MaestroJointBus(twin.port_path, CALS, crc=False, reply_timeout_s=0.05).open()
 
 
 @pytest.mark.parametrize("crc", [True, False])

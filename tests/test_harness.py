@@ -11,9 +11,9 @@ from sim_harness.harness import run_harness
 
 POLICY = os.path.join(os.path.dirname(__file__), "..", "policies", "hierarchical.onnx")
 CASES = {
-    "line": dict(path="line:y=0.6", start=[0.0, 0.0, 0.0], duration=25.0),
-    "sine": dict(path="sine:a=0.4,w=2.0,phi=0.3", start=[0.0, 0.0, 0.0], duration=25.0),
-    "circle": dict(path="circle:r=2", start=[-0.25, 2.0, math.pi], duration=25.0),  # the paper's experiment
+    "line": {"path": "line:y=0.6", "start": [0.0, 0.0, 0.0], "duration": 25.0},
+    "sine": {"path": "sine:a=0.4,w=2.0,phi=0.3", "start": [0.0, 0.0, 0.0], "duration": 25.0},
+    "circle": {"path": "circle:r=2", "start": [-0.25, 2.0, math.pi], "duration": 25.0},  # the paper's experiment
 }
 CONTROLLERS = ["los", "policy"]
 

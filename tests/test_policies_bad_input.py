@@ -98,7 +98,7 @@ def test_train_in_process_bad_input_is_an_input_error(tmp_path):
     (run / "checkpoints" / "step_000000512.zip").write_bytes(b"PK not a zip")
     (run / "checkpoints" / "step_000000512_vecnormalize.pkl").write_bytes(b"not a pickle")
     tiny = ["--vec", "dummy", "--n-envs", "1", "--n-steps", "64", "--batch-size", "64", "--timesteps", "1024"]
-    with pytest.raises(InputError, match="step_000000512_vecnormalize.pkl"):
+    with pytest.raises(InputError, match=r"step_000000512_vecnormalize\.pkl"):
         train.main(["--resume", "--out", str(run), "--no-export", *tiny])
     (tmp_path / "a_file").write_text("")
     with pytest.raises(InputError, match="--out"):

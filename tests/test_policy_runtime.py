@@ -87,11 +87,13 @@ def test_bad_policies_are_refused_with_a_message_naming_the_problem(tmp_path, cf
 
 
 def run_cli(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "firmware_py", *args], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "firmware_py", *args], capture_output=True, text=True, timeout=timeout,
+                          check=False)
 
 
 def test_cli_run_with_a_bad_policy_exits_2_with_one_line(tmp_path, cfg):
-    data = yaml.safe_load(open(HARNESS_YAML))
+    with open(HARNESS_YAML) as f:
+        data = yaml.safe_load(f)
     bad = write_linear_policy(tmp_path / "p.onnx", card=card_for(cfg, gait__amplitude_rad=0.9))
     data["controller"].update(kind="policy", policy_file=bad)
     data["localization"]["intrinsics_file"] = cfg.localization.intrinsics_file

@@ -16,7 +16,7 @@ def test_vector_carry_forward_agrees_with_the_daemons_head_track():
     n, steps = 6, 80
     tracks = [HeadTrack() for _ in range(n)]
     xy, stamp, vel = np.zeros((n, 2)), np.zeros(n), np.zeros((n, 2))
-    for i, tr in enumerate(tracks):
+    for tr in tracks:
         tr.update(0.0, 0.0, 0.0)
     t = np.zeros(n)
     for _ in range(steps):

@@ -54,6 +54,7 @@ class Controller(ABC):
 
     def reset(self) -> None:
         """Forget any internal state (new run or new episode)."""
+        return  # a concrete no-op, deliberately not abstract: a stateless controller has nothing to forget
 
     @abstractmethod
     def act(self, inp: ControlInput) -> ControlOutput: ...

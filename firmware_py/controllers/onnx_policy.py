@@ -24,7 +24,7 @@ class PolicyLoadError(ValueError):
 
 
 def _session(path: str):
-    import onnxruntime as ort  # imported here so `import firmware_py` stays light
+    import onnxruntime as ort  # noqa: PLC0415 - imported here so `import firmware_py` stays light
 
     opts = ort.SessionOptions()
     opts.intra_op_num_threads = 1
@@ -32,7 +32,9 @@ def _session(path: str):
     opts.log_severity_level = 3
     try:
         return ort.InferenceSession(path, sess_options=opts, providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises several unrelated types for a bad file
+    # broad on purpose: for a bad file onnxruntime raises a dozen unrelated pybind types (Fail, InvalidProtobuf,
+    # NoSuchFile, …: each a direct subclass of Exception, no common base, the set changes between releases)
+    except Exception as exc:  # noqa: BLE001
         raise PolicyLoadError(f"{path}: not a readable ONNX model ({type(exc).__name__}: {str(exc)[:120]})") from None
 
 

@@ -25,7 +25,9 @@ class Devices:
         for dev in (self.camera, self.pan, self.joints):
             try:
                 dev.close()
-            except Exception:  # closing is best effort: we are already on the way out
+            # best effort on the way out: a device that fails to close must not stop the others being
+            # closed, nor replace the error that brought us here
+            except Exception:  # noqa: BLE001, S110
                 pass
 
 

@@ -18,7 +18,8 @@ import enum
 from dataclasses import dataclass
 
 
-class State(str, enum.Enum):
+# not StrEnum: it would change str(State.GOAL) and f"{State.GOAL}" from 'State.GOAL' to 'goal_reached'
+class State(str, enum.Enum):  # noqa: UP042
     STARTUP = "startup"
     ACQUIRE = "acquire"
     FOLLOW = "follow"

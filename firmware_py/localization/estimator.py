@@ -170,8 +170,8 @@ class LocalizationEstimator:
         image = np.array([d.corners_px for d, _ in cands])
         args = (world, image, (k.fx, k.fy, k.cx, k.cy))
         t = self.tuning
-        kw = dict(height_sigma_m=t.height_sigma_m, yaw_prior=prior_yaw, corner_sigma_px=t.corner_sigma_px,
-                  tilt_sigma_rad=self.tilt_sigma_rad)
+        kw = {"height_sigma_m": t.height_sigma_m, "yaw_prior": prior_yaw, "corner_sigma_px": t.corner_sigma_px,
+              "tilt_sigma_rad": self.tilt_sigma_rad}
         last = self.last_solution
         if (last is not None and len(cands) >= 2 and self.last is not None
                 and stamp_s - self.last.stamp_s <= _TRACK_FROM_LAST_S):

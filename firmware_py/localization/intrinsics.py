@@ -141,7 +141,8 @@ def _read_opencv(path: str) -> CameraIntrinsics:
         fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
         opened = fs.isOpened()
     except (cv2.error, SystemError) as exc:  # what OpenCV raises on a parse error
-        raise IntrinsicsError(path, None, f"not a readable OpenCV FileStorage YAML ({str(exc).splitlines()[0]})")
+        raise IntrinsicsError(path, None,
+                              f"not a readable OpenCV FileStorage YAML ({str(exc).splitlines()[0]})") from None
     if not opened:
         raise IntrinsicsError(path, None, "not a readable OpenCV FileStorage YAML")
     try:

@@ -47,11 +47,6 @@ RUN_METADATA = "run"  # the Metadata record with the start time, commit, config 
 
 _log = structlog.get_logger("telemetry")
 
-# Compact, C-accelerated encoder; NaN/inf raise so we can replace them with null (Foxglove's JSON.parse
-# rejects NaN). check_circular off: payloads are plain trees and the check costs time on every tick.
-_ENC = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False, default=lambda o: _plain(o))
-
-
 def _plain(o: Any) -> Any:
     """numpy scalars/arrays and other odd values: make them JSON-able rather than fail the tick."""
     tolist = getattr(o, "tolist", None)
@@ -60,6 +55,11 @@ def _plain(o: Any) -> Any:
     if isinstance(o, (set, tuple)):
         return list(o)
     return str(o)
+
+
+# Compact, C-accelerated encoder; NaN/inf raise so we can replace them with null (Foxglove's JSON.parse
+# rejects NaN). check_circular off: payloads are plain trees and the check costs time on every tick.
+_ENC = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False, default=_plain)
 
 
 def _finite(o: Any) -> Any:

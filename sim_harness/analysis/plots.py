@@ -19,10 +19,10 @@ STATE_COLOURS = {State.STARTUP.value: "0.55", State.ACQUIRE.value: "tab:orange",
 
 
 def pyplot():
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 - heavy, optional (sim extra): only the plots need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - only after the backend is chosen
 
     return plt
 
@@ -107,7 +107,7 @@ def _pan_axis(ax, s: Series) -> None:
 
 
 def _detections_axis(ax, s: Series, cfg: Config) -> None:
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import MaxNLocator  # noqa: PLC0415 - matplotlib: heavy, optional (see pyplot())
 
     ax.step(s.t[s.has_frame], s.det_count[s.has_frame], where="post", color="tab:gray", lw=1.0,
             label="markers detected per frame")

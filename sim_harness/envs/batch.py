@@ -69,7 +69,7 @@ class SnakeBatch:
         self.substeps = sim.substeps(self.model, self.tick_s)
         self.ticks_per_step = cfg.ticks_per_policy_step
         self.step_s = self.ticks_per_step * self.tick_s
-        self.max_steps = int(round(cfg.sim.episode_max_s / cfg.rates.policy_period_s))
+        self.max_steps = round(cfg.sim.episode_max_s / cfg.rates.policy_period_s)
         self.nstate = mujoco.mj_stateSize(self.model, STATE_SPEC)
         nstep = self.ticks_per_step * self.substeps
         self._ctrl = np.zeros((n, nstep, self.model.nu))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from typing import ClassVar
 
 import gymnasium as gym
 import mujoco
@@ -53,7 +54,7 @@ def task_from_options(task: Task, options: dict) -> Task:
 
 
 class SnakeEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, mode: str = "hierarchical", config: str | Config | None = None,
                  head_penalty: bool = True, path_kinds=PATH_KINDS, render_mode: str | None = None,

@@ -13,6 +13,7 @@ reproducible whatever the number of threads.
 from __future__ import annotations
 
 import os
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -33,7 +34,7 @@ def default_threads() -> int:
 
 
 class BatchedSnakeEnv(VectorEnv):
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata: ClassVar[dict] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = DEFAULT_N, mode: str = "hierarchical", config: str | Config | None = None,
                  head_penalty: bool = True, path_kinds=PATH_KINDS, nthread: int | None = None,

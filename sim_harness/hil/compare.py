@@ -24,14 +24,14 @@ FIGURES = ("cross_track_mean_m", "cross_track_p95_m", "progress_m", "marker_visi
 
 def compare(path: str = "line:y=0.5", duration_s: float = 20.0, controller: str = "los") -> dict:
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, path=path, duration=duration_s)
-    quiet = open(os.devnull, "w")
-    lock = Harness(cfg, DEFAULT_CONFIG, None, False, quiet).run().summary
-    with tempfile.TemporaryDirectory() as tmp:
-        link = os.path.join(tmp, "real-ax12a")
-        p = cfg.devices.pan
-        with Ax12aTwin(servo_id=p.id, calibration=PanCalibration(p.zero_ticks, p.direction), moves_itself=True,
-                       link_path=link):
-            hil = Harness(cfg, DEFAULT_CONFIG, None, False, quiet, hil={"pan": link}).run().summary
+    with open(os.devnull, "w") as quiet:
+        lock = Harness(cfg, DEFAULT_CONFIG, None, False, quiet).run().summary
+        with tempfile.TemporaryDirectory() as tmp:
+            link = os.path.join(tmp, "real-ax12a")
+            p = cfg.devices.pan
+            with Ax12aTwin(servo_id=p.id, calibration=PanCalibration(p.zero_ticks, p.direction),
+                           moves_itself=True, link_path=link):
+                hil = Harness(cfg, DEFAULT_CONFIG, None, False, quiet, hil={"pan": link}).run().summary
     out = {"path": path, "duration_s": duration_s, "controller": controller}
     for k in FIGURES:
         a, b = lock.get(k), hil.get(k)
