@@ -169,7 +169,7 @@ class RecoveryCfg:
 
 @dataclass(frozen=True, kw_only=True)
 class RandomizationCfg:
-    """Training only: each perturbation knob (sim_harness/perturb.py, DESIGN.md) is drawn per episode uniformly
+    """Training only: each perturbation knob (sim_harness/perturb.py) is drawn per episode uniformly
     from [low, high]. The field's lo/hi is the knob's physically allowed range, which every value (a range here,
     a `--perturb` value in the harness) must lie in; sim_harness.perturb reads it from here, so it is written
     once. Scales are 1 = nominal."""

@@ -5,7 +5,7 @@
 
 Every run goes through sim_harness.rollout with a firmware_py controller, exactly as the daemon calls it:
 `OnnxPolicy` (onnxruntime, model card checked against the harness config) or `LineOfSight`. The figures come
-from sim_harness.metrics.run_summary (DESIGN.md's definitions, on the true head position).
+from sim_harness.metrics.run_summary (the definitions in its docstring, on the true head position).
 
 The suite (fixed seeds), each run to a target 7 m along the path (~26 s, so that there is a converged stretch
 to measure):

@@ -276,7 +276,7 @@ def targets_markdown(summary: list[dict], policies: list[str], baseline: str | N
 
 def summary_markdown(summary: list[dict]) -> list[str]:
     lines = ["## Controller × setting", "",
-             "Cross-track and convergence time over the converged runs (after convergence, DESIGN.md).", "",
+             "Cross-track and convergence time over the converged runs (after convergence, as sim_harness/metrics.py defines it).", "",
              ("| controller | setting | runs | converged | cross-track (m) | × nominal | convergence time median (s) | "
              "reached target | cross-track, all runs (m) |"),
              "|---|---|---|---|---|---|---|---|---|"]

@@ -344,7 +344,7 @@ def run_harness(config_path: str = DEFAULT_CONFIG, out_dir: str | None = None, r
 
 
 def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:
-    """The DESIGN.md --json summary, from the TRUE head positions (sim_harness.metrics.run_summary); the
+    """The --json summary, from the TRUE head positions (sim_harness.metrics.run_summary); the
     daemon's own summary is kept under `daemon`."""
     figures = run_summary(truth.t_s, truth.xy, truth.head_cmd_rad, parse_path(cfg.task.path),
                           cfg.task.target_distance_m, est_xy=truth.est_xy,

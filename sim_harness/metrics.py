@@ -1,4 +1,4 @@
-"""The path-following figures of DESIGN.md, computed once from arrays: `run_summary` is the one function the
+"""The path-following figures (defined below), computed once from arrays: `run_summary` is the one function the
 harness, the evaluation and the analysis of a recorded run all call, and `track_path` the one replay of the
 path tracker over a head trajectory.
 

@@ -1,4 +1,4 @@
-"""Perturbation knobs: the ways the real robot may differ from the nominal model (DESIGN.md, issue 15).
+"""Perturbation knobs: the ways the real robot may differ from the nominal model.
 
 The same knobs are drawn per episode in training (`sample_knobs`, ranges in `sim.randomization` of the
 config) and given as fixed values to the harness (`python -m sim_harness run --perturb mass=1.2,...`).

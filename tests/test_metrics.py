@@ -50,7 +50,7 @@ def test_head_swing_p95_is_the_95th_percentile_of_step_changes():
 
 
 def test_standing_still_on_the_path_is_not_converged():
-    """DESIGN.md: within the band for 5 s is not enough; the head must also move along the path at ≥ half the
+    """Within the band for 5 s is not enough; the head must also move along the path at ≥ half the
     nominal gait speed (the loophole the end-to-end actor found)."""
     d = np.full_like(T, 0.02)
     still = tracking_figures(T, d, np.zeros_like(T), progress_m=np.zeros_like(T), reached_target=False)

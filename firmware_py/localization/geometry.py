@@ -1,4 +1,4 @@
-"""Per-detection geometry and the localisation equations (paper eqs. 3–5, generalised in DESIGN.md).
+"""Per-detection geometry and the localisation equations (paper eqs. 3–5, generalised in docs/localization.md).
 
 Frames
 - Camera (OpenCV): x right, y down, z along the optical axis. The camera is mounted level on the pan axis,
@@ -12,7 +12,7 @@ Frames
 
 θ_ac (rad) is the yaw of the board's "into" axis (tag z) relative to the optical axis, measured in the
 camera's horizontal (x–z) plane, counter-clockwise seen from above (about the camera's up axis, −y):
-θ_ac = atan2(−R[0,2], R[2,2]). So θ_ac = β_m − ψ_cam (DESIGN.md): θ_ac > 0 means the camera must turn left
+θ_ac = atan2(−R[0,2], R[2,2]). So θ_ac = β_m − ψ_cam (docs/localization.md): θ_ac > 0 means the camera must turn left
 (counter-clockwise) by θ_ac to face the marker squarely. In the real test images
 (/work/shared/external/apriltag-rotation) θ_ac follows the file-name angle with the same sign.
 """
