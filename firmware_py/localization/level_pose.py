@@ -152,52 +152,67 @@ def _residuals_and_jacobian(params: np.ndarray, world: np.ndarray, image: np.nda
     return r, j, valid
 
 
-def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, k: tuple[float, float, float, float],
-                     starts: np.ndarray, camera_height_m: float, height_sigma_m: float = 0.01,
-                     yaw_prior: tuple[float, float] | None = None, corner_sigma_px: float = 0.1,
-                     tilt_sigma_rad: float = math.radians(0.5), iterations: int = 12,
-                     add_linear_start: bool = True) -> LevelPoseSolution | None:
-    """Best pose for tags with world corners (n, 4, 3) seen at image corners (n, 4, 2) (undistorted px).
+def _chi2(r: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Per-start cost Σ r²; ∞ for a start with a corner behind the camera (it can never win nor be taken)."""
+    return np.where(valid, np.einsum("sm,sm->s", r, r), np.inf)
 
-    k = (fx, fy, cx, cy), OpenCV pixel convention. starts: (S, 4) rows (x, y, z, ψ), roll and pitch start
-    at 0; the linear fit (linear_start) is added unless add_linear_start is False. yaw_prior = (ψ, σ) in rad. None if no start keeps
-    every corner in front of the camera.
-    """
-    world = np.asarray(world_corners_m, dtype=float).reshape(-1, 3)
-    image = np.asarray(image_corners_px, dtype=float).reshape(-1, 2)
-    n_tags = world.shape[0] // 4
+
+def _initial_params(world: np.ndarray, image: np.ndarray, k: tuple, starts: np.ndarray,
+                    camera_height_m: float, add_linear_start: bool) -> np.ndarray:
+    """(S, 6) start parameters: the given (x, y, z, ψ) rows, then the linear fit's; roll = pitch = 0."""
     st = np.asarray(starts, dtype=float).reshape(-1, 4)
     lin = linear_start(world, image, k, camera_height_m) if add_linear_start else None
     if lin is not None:
         st = np.vstack([st, lin])
-    p = np.concatenate([st, np.zeros((st.shape[0], 2))], axis=1)
+    return np.concatenate([st, np.zeros((st.shape[0], 2))], axis=1)
+
+
+def _priors(camera_height_m: float, height_sigma_m: float, tilt_sigma_rad: float,
+            yaw_prior: tuple[float, float] | None) -> list[tuple[int, float, float, bool]]:
+    """(parameter index, value, σ, wraps) of each prior residual: height, roll, pitch, the optional yaw."""
     priors = [(2, float(camera_height_m), float(height_sigma_m), False), (4, 0.0, float(tilt_sigma_rad), False),
               (5, 0.0, float(tilt_sigma_rad), False)]
     if yaw_prior is not None:
         priors.append((3, float(yaw_prior[0]), float(yaw_prior[1]), True))
-    args = (world, image, k, float(corner_sigma_px), priors)
-    r, j, ok = _residuals_and_jacobian(p, *args)
-    cost = np.where(ok, np.einsum("sm,sm->s", r, r), np.inf)
-    if not np.isfinite(cost).any():
-        return None
+    return priors
+
+
+def _damped_step(r: np.ndarray, j: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """(S, 6) Levenberg–Marquardt step of every start."""
+    eye = np.eye(N_PARAMS)
+    a = np.einsum("smi,smj->sij", j, j)
+    g = np.einsum("smi,sm->si", j, r)
+    # Marquardt's scaling: damp each parameter by its own curvature (metres and radians differ)
+    damp = lam[:, None, None] * (a * eye + 1e-9 * eye)
+    return -np.linalg.solve(a + damp, g[..., None])[..., 0]
+
+
+def _out_of_the_race(it: int, p: np.ndarray, cost: np.ndarray, done: np.ndarray) -> np.ndarray:
+    """(S,) starts not worth more steps because of where the best start is."""
+    # a start still far above the best one after two steps will not overtake it (a competing flip
+    # minimum is within a few χ² by then), and one that has come next to the best one is in its basin
+    best = int(np.argmin(cost))
+    behind = cost - cost[best]
+    near = np.all(np.abs(p - p[best]) < _SAME_BASIN, axis=1)
+    return ((it >= 1) & (behind > max(25.0, cost[best]))) | (done[best] & near)
+
+
+def _levenberg_marquardt(p: np.ndarray, r: np.ndarray, j: np.ndarray, cost: np.ndarray, args: tuple,
+                         iterations: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All starts at once, each with its own λ, until each has converged or dropped out: (p, r, j, cost)."""
     # λ starts (and stays) tiny: along a single tag's weak yaw ridge the normal matrix's eigenvalue is ~1e-5
     # of its diagonal, and even λ = 1e-4 of the diagonal slowed the steps there to a crawl (8 steps, not 3)
     lam = np.full(p.shape[0], 1e-8)
     done = np.zeros(p.shape[0], dtype=bool)
-    eye = np.eye(N_PARAMS)
     for it in range(iterations):
-        a = np.einsum("smi,smj->sij", j, j)
-        g = np.einsum("smi,sm->si", j, r)
-        # Marquardt's scaling: damp each parameter by its own curvature (metres and radians differ)
-        damp = lam[:, None, None] * (a * eye + 1e-9 * eye)
-        step = -np.linalg.solve(a + damp, g[..., None])[..., 0]
+        step = _damped_step(r, j, lam)
         # a step this small changes nothing that matters: stop before paying for its residuals
         done |= np.all(np.abs(step) < _STEP_TOL, axis=1) & np.isfinite(cost)
         if np.all(done):
             break
         trial = p + step
         r2, j2, ok2 = _residuals_and_jacobian(trial, *args)
-        cost2 = np.where(ok2, np.einsum("sm,sm->s", r2, r2), np.inf)
+        cost2 = _chi2(r2, ok2)
         better = cost2 < cost
         # converged when the step changes χ² by less than 1e-3 either way (far below the noise), or when λ
         # grew this large without finding a way down
@@ -211,14 +226,15 @@ def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, 
         # Gauss–Newton converges quadratically near the minimum: after an accepted step this short the next
         # one would be under _STEP_TOL, so it is not worth another evaluation
         done |= better & np.all(np.abs(step) < 10.0 * _STEP_TOL, axis=1)
-        # a start still far above the best one after two steps will not overtake it (a competing flip
-        # minimum is within a few χ² by then), and one that has come next to the best one is in its basin
-        best = int(np.argmin(cost))
-        behind = cost - cost[best]
-        near = np.all(np.abs(p - p[best]) < _SAME_BASIN, axis=1)
-        done |= ((it >= 1) & (behind > max(25.0, cost[best]))) | (done[best] & near)
+        done |= _out_of_the_race(it, p, cost, done)
         if np.all(done):
             break
+    return p, r, j, cost
+
+
+def _solution(p: np.ndarray, r: np.ndarray, j: np.ndarray, cost: np.ndarray, n_tags: int,
+              corner_sigma_px: float) -> LevelPoseSolution | None:
+    """The lowest-cost start as a LevelPoseSolution, with its per-tag residuals and covariance."""
     best = int(np.argmin(cost))
     if not np.isfinite(cost[best]):
         return None
@@ -232,3 +248,27 @@ def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, 
     b = p[best]
     return LevelPoseSolution(b[:3].copy(), wrap_angle(b[3]), float(b[4]), float(b[5]),
                              float(np.sqrt(np.mean(sq) / 2.0)), tag_rms, float(cost[best]), cov, p.shape[0])
+
+
+def solve_level_pose(world_corners_m: np.ndarray, image_corners_px: np.ndarray, k: tuple[float, float, float, float],
+                     starts: np.ndarray, camera_height_m: float, height_sigma_m: float = 0.01,
+                     yaw_prior: tuple[float, float] | None = None, corner_sigma_px: float = 0.1,
+                     tilt_sigma_rad: float = math.radians(0.5), iterations: int = 12,
+                     add_linear_start: bool = True) -> LevelPoseSolution | None:
+    """Best pose for tags with world corners (n, 4, 3) seen at image corners (n, 4, 2) (undistorted px).
+
+    k = (fx, fy, cx, cy), OpenCV pixel convention. starts: (S, 4) rows (x, y, z, ψ), roll and pitch start
+    at 0; the linear fit (linear_start) is added unless add_linear_start is False. yaw_prior = (ψ, σ) in rad. None if no start keeps
+    every corner in front of the camera.
+    """
+    world = np.asarray(world_corners_m, dtype=float).reshape(-1, 3)
+    image = np.asarray(image_corners_px, dtype=float).reshape(-1, 2)
+    p = _initial_params(world, image, k, starts, camera_height_m, add_linear_start)
+    priors = _priors(camera_height_m, height_sigma_m, tilt_sigma_rad, yaw_prior)
+    args = (world, image, k, float(corner_sigma_px), priors)
+    r, j, ok = _residuals_and_jacobian(p, *args)
+    cost = _chi2(r, ok)
+    if not np.isfinite(cost).any():
+        return None
+    p, r, j, cost = _levenberg_marquardt(p, r, j, cost, args, iterations)
+    return _solution(p, r, j, cost, world.shape[0] // 4, corner_sigma_px)
