@@ -305,6 +305,112 @@ def load_checkpoint(stem: str, venv):
     return venv, model
 
 
+def run_config(args, out: str):
+    """The harness config with the run's reward and config overrides; a resumed run keeps the ones it recorded
+    unless new ones are given."""
+    previous = os.path.join(out, "run.json")
+    if args.resume and not (args.reward or args.overrides) and os.path.exists(previous):  # the run's own
+        args.reward, args.overrides = previous_overrides(previous)
+    try:
+        return with_overrides(with_reward_overrides(load_harness_config(args.config), args.reward), args.overrides)
+    except (ConfigError, OverrideError) as exc:
+        raise InputError(str(exc)) from None
+
+
+def make_run_dir(out: str) -> None:
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot create the run directory ({exc.strerror})") from None
+
+
+def resume_point(args, out: str, ckpt_dir: str) -> tuple[str, int] | None:
+    """(checkpoint stem, its timesteps) to continue from under --resume; without it, the old run's logs and
+    checkpoints are removed, as a fresh run must not append to them."""
+    if args.resume:
+        resume = latest_checkpoint(ckpt_dir)
+        if resume is None:
+            print(f"{ckpt_dir}: no checkpoint to resume from; starting from scratch", file=sys.stderr)
+        return resume
+    for name in ("episodes.csv", "summary.json"):
+        if os.path.exists(os.path.join(out, name)):
+            os.remove(os.path.join(out, name))
+    for path in glob.glob(os.path.join(ckpt_dir, "step_*")):
+        os.remove(path)
+    return None
+
+
+def make_vec_env(args, cfg, env_seed: int):
+    """args.n_envs snakes, each with its own seed, behind a VecMonitor (which must see the raw rewards)."""
+    if args.vec == "batched":
+        venv = make_batched_env(args.method, cfg, args.n_envs, nthread=args.threads)
+    else:
+        fns = [lambda rank=rank: make_env(args.method, cfg, seed=env_seed + rank) for rank in range(args.n_envs)]
+        venv = SubprocVecEnv(fns) if args.vec == "subproc" and args.n_envs > 1 else DummyVecEnv(fns)
+    venv.seed(env_seed)
+    return VecMonitor(venv, info_keywords=("is_success",))
+
+
+def new_model(args, venv, hyper: dict):
+    """(VecNormalize, PPO) of a fresh run: the paper's network, the policy's mean bounded unless asked not."""
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=CLIP_OBS, gamma=args.gamma)
+    policy_kwargs = {"net_arch": {"pi": NET_ARCH, "vf": NET_ARCH}, "activation_fn": torch.nn.Tanh,
+                     "log_std_init": args.log_std_init}
+    policy_class = "MlpPolicy" if args.unbounded_mean else BoundedMeanPolicy
+    model = PPO(policy_class, venv, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0,
+                **hyper)
+    return venv, model
+
+
+def describe_run(args, cfg, hyper: dict) -> dict:
+    """run.json: everything needed to repeat the run (and what --resume reads the overrides back from)."""
+    return {
+        "method": args.method, "timesteps": args.timesteps, "seed": args.seed, "n_envs": args.n_envs,
+        "vec": args.vec, "hyperparameters": hyper, "net_arch": NET_ARCH, "log_std_init": args.log_std_init,
+        "bounded_mean": not args.unbounded_mean, "clip_obs": CLIP_OBS,
+        "config": os.path.abspath(args.config or DEFAULT_CONFIG), "reward_overrides": args.reward,
+        "config_overrides": args.overrides,
+        "reward": dataclasses.asdict(cfg.reward), "commit": git_commit(),
+        "task_sampler": "sim_harness.envs.tasks.sample_task", "start": cfg.sim.start,
+        "observation_layout": cfg.observation.layout, "threads": args.threads,
+    }
+
+
+def prior_wall_time(episodes_csv: str) -> float:
+    """Wall seconds the earlier sessions of a resumed run took: the last logged episode's wall_s."""
+    if not os.path.exists(episodes_csv):
+        return 0.0
+    with open(episodes_csv) as f:
+        rows = list(csv.reader(f))[1:]
+    return float(rows[-1][5]) if rows else 0.0
+
+
+def save_final(model: PPO, venv, out: str, ckpt_dir: str) -> None:
+    """model.zip and vecnormalize.pkl (what export and evaluate read), and a last checkpoint."""
+    model.save(os.path.join(out, "model.zip"))
+    venv.save(os.path.join(out, "vecnormalize.pkl"))
+    save_checkpoint(model, ckpt_dir)
+    venv.close()
+
+
+def write_json(path: str, obj: dict) -> None:
+    with open(path, "w") as f:
+        strict_json.dump(obj, f, indent=2)
+
+
+def summarise(args, model: PPO, done_steps: int, wall: float, prior_wall: float, episodes: EpisodeLog,
+              commit: str) -> dict:
+    """summary.json: the run's timesteps, and this session's speed (a resumed run's earlier ones excluded)."""
+    trained = model.num_timesteps - done_steps
+    return {
+        "method": args.method, "seed": args.seed, "timesteps": int(model.num_timesteps),
+        "wall_s_this_session": round(wall, 1), "steps_this_session": int(trained),
+        "steps_per_s": round(trained / wall, 1) if wall > 0 else None,
+        "wall_s_total": round(prior_wall + wall, 1), "resumed_from": done_steps or None,
+        "episodes": episodes.n_episodes, "commit": commit,
+    }
+
+
 @exits_on_input_error
 def _cli(argv=None) -> int:
     main(argv)
@@ -316,96 +422,45 @@ def main(argv=None) -> dict:
     args = parse_args(argv)
     out = os.path.abspath(output_dir(args.out or os.path.join(RUNS_DIR, args.method), "--out"))
     ckpt_dir = os.path.join(out, "checkpoints")
-    previous = os.path.join(out, "run.json")
-    if args.resume and not (args.reward or args.overrides) and os.path.exists(previous):  # the run's own
-        args.reward, args.overrides = previous_overrides(previous)
-    try:
-        cfg = with_overrides(with_reward_overrides(load_harness_config(args.config), args.reward), args.overrides)
-    except (ConfigError, OverrideError) as exc:
-        raise InputError(str(exc)) from None
-    try:
-        os.makedirs(out, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the run directory ({exc.strerror})") from None
+    episodes_csv = os.path.join(out, "episodes.csv")
+    cfg = run_config(args, out)
+    make_run_dir(out)
     torch.set_num_threads(1)  # measured: 2 torch threads train at 2,400 steps/s against 3,170-3,250 with 1
     hyper = {k: getattr(args, k) for k in HYPERPARAMETERS}
 
     # 1. What to resume from, if anything.
-    resume = latest_checkpoint(ckpt_dir) if args.resume else None
-    if args.resume and resume is None:
-        print(f"{ckpt_dir}: no checkpoint to resume from; starting from scratch", file=sys.stderr)
-    if not args.resume:  # a fresh run must not append to an old run's log
-        for name in ("episodes.csv", "summary.json"):
-            if os.path.exists(os.path.join(out, name)):
-                os.remove(os.path.join(out, name))
-        for path in glob.glob(os.path.join(ckpt_dir, "step_*")):
-            os.remove(path)
+    resume = resume_point(args, out, ckpt_dir)
     done_steps = resume[1] if resume else 0
 
     # 2. Vectorised environments, each with its own seed; VecMonitor sees the raw rewards, VecNormalize after it.
     env_seed = args.seed * 1000 + done_steps  # a resumed run draws new tasks, not the first ones again
-    if args.vec == "batched":
-        venv = make_batched_env(args.method, cfg, args.n_envs, nthread=args.threads)
-    else:
-        fns = [lambda rank=rank: make_env(args.method, cfg, seed=env_seed + rank) for rank in range(args.n_envs)]
-        venv = SubprocVecEnv(fns) if args.vec == "subproc" and args.n_envs > 1 else DummyVecEnv(fns)
-    venv.seed(env_seed)
-    venv = VecMonitor(venv, info_keywords=("is_success",))
+    venv = make_vec_env(args, cfg, env_seed)
 
     # 3. The model: fresh, or the checkpoint with its observation statistics.
     if resume:
         venv, model = load_checkpoint(resume[0], venv)
         venv.training = True
-        truncate_csv(os.path.join(out, "episodes.csv"), done_steps)
+        truncate_csv(episodes_csv, done_steps)
         print(f"resuming {args.method} from {resume[0]} at {done_steps} steps", file=sys.stderr)
     else:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=CLIP_OBS, gamma=args.gamma)
-        policy_kwargs = {"net_arch": {"pi": NET_ARCH, "vf": NET_ARCH}, "activation_fn": torch.nn.Tanh,
-                         "log_std_init": args.log_std_init}
-        policy_class = "MlpPolicy" if args.unbounded_mean else BoundedMeanPolicy
-        model = PPO(policy_class, venv, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0,
-                    **hyper)
-    run_info = {
-        "method": args.method, "timesteps": args.timesteps, "seed": args.seed, "n_envs": args.n_envs,
-        "vec": args.vec, "hyperparameters": hyper, "net_arch": NET_ARCH, "log_std_init": args.log_std_init,
-        "bounded_mean": not args.unbounded_mean, "clip_obs": CLIP_OBS, "config": os.path.abspath(args.config or DEFAULT_CONFIG), "reward_overrides": args.reward,
-        "config_overrides": args.overrides,
-        "reward": dataclasses.asdict(cfg.reward), "commit": git_commit(),
-        "task_sampler": "sim_harness.envs.tasks.sample_task", "start": cfg.sim.start,
-        "observation_layout": cfg.observation.layout, "threads": args.threads,
-    }
-    with open(os.path.join(out, "run.json"), "w") as f:
-        strict_json.dump(run_info, f, indent=2)
+        venv, model = new_model(args, venv, hyper)
+    run_info = describe_run(args, cfg, hyper)
+    write_json(os.path.join(out, "run.json"), run_info)
 
     # 4. Learn, with the episode log, checkpoints and a progress bar.
     t0 = time.time()
-    prior_wall = 0.0
-    if resume and os.path.exists(os.path.join(out, "episodes.csv")):
-        with open(os.path.join(out, "episodes.csv")) as f:
-            rows = list(csv.reader(f))[1:]
-        prior_wall = float(rows[-1][5]) if rows else 0.0
-    episodes = EpisodeLog(os.path.join(out, "episodes.csv"), t0 - prior_wall)
+    prior_wall = prior_wall_time(episodes_csv) if resume else 0.0
+    episodes = EpisodeLog(episodes_csv, t0 - prior_wall)
     callbacks = CallbackList([episodes, Checkpoint(ckpt_dir, args.checkpoint_every),
                               Progress(args.timesteps, episodes)])
     remaining = max(0, args.timesteps - done_steps)
     model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resume)
     wall = time.time() - t0
-    trained = model.num_timesteps - done_steps
 
     # 5. Save, export the deterministic actor to ONNX with its model card, and summarise.
-    model.save(os.path.join(out, "model.zip"))
-    venv.save(os.path.join(out, "vecnormalize.pkl"))
-    save_checkpoint(model, ckpt_dir)
-    venv.close()
-    summary = {
-        "method": args.method, "seed": args.seed, "timesteps": int(model.num_timesteps),
-        "wall_s_this_session": round(wall, 1), "steps_this_session": int(trained),
-        "steps_per_s": round(trained / wall, 1) if wall > 0 else None,
-        "wall_s_total": round(prior_wall + wall, 1), "resumed_from": done_steps or None,
-        "episodes": episodes.n_episodes, "commit": run_info["commit"],
-    }
-    with open(os.path.join(out, "summary.json"), "w") as f:
-        strict_json.dump(summary, f, indent=2)
+    save_final(model, venv, out, ckpt_dir)
+    summary = summarise(args, model, done_steps, wall, prior_wall, episodes, run_info["commit"])
+    write_json(os.path.join(out, "summary.json"), summary)
     if not args.no_export:
         export_run(out, os.path.join(out, "policy.onnx"))
     print(strict_json.dumps(summary))
