@@ -131,7 +131,25 @@ class Harness:
         self.perturb = parse_perturb(cfg.harness.perturb)  # so does a bad --perturb
         hil = dict(hil or {})
         _refuse_faults_on_real_devices(faults, hil)
-        realtime = realtime or bool(hil)  # a real device runs at its own pace
+        self._build_physics(cfg)
+        self.clock = SimClock()
+        pan_port, joints_port = self._open_serial_devices(cfg, hil)
+        self.joint_zero_errors_rad = joint_zero_errors_rad(self.perturb, seed=cfg.harness.seed)
+        self.sim_cals = _sim_calibrations(cfg, self.joint_zero_errors_rad)
+        self.realtime = realtime or bool(hil)  # a real device runs at its own pace
+        self.camera = self._make_camera(cfg)
+        controller = build_controller(cfg)
+        devices = build_devices(cfg, self.clock.now, camera=self.camera, pan_port=pan_port, joints_port=joints_port)
+        rec, log = self._open_session(config_path, controller, record, out_dir, log_stream)
+        self.daemon = Daemon(cfg, devices, controller, build_localizer(cfg), self.clock, rec, log)
+        self.truth = Truth()
+        self.truth_writer = getattr(rec, "writer", None)
+        self.faults = FaultScheduler(faults, seed=cfg.harness.seed)
+        self.faults.attach(self)
+
+    # ------------------------------------------------------------------------------------------ building
+    def _build_physics(self, cfg: Config) -> None:
+        """The MuJoCo model of the arena and snake (perturbed physics applied), at the configured start."""
         marker_map = _marker_map_dict(cfg.localization.marker_map_file)
         self.model = sim.build_model(marker_map, timestep_s=cfg.rates.physics_step_s, robot=cfg.robot)
         if any(k in self.perturb for k in PHYSICS_KNOBS):  # friction, mass, servos
@@ -142,7 +160,9 @@ class Harness:
         sim.reset(self.model, self.data, self.idx, x, y, yaw)
         self.tick_s = 1.0 / cfg.rates.tick_hz
         self.substeps = sim.substeps(self.model, self.tick_s)
-        self.clock = SimClock()
+
+    def _open_serial_devices(self, cfg: Config, hil: dict[str, str]) -> tuple[str, str]:
+        """The pan servo's and joint bus's twins, or under --hil a proxy to the real device: their ports."""
         # The drivers open stable links to the twins' ptys (like udev's /dev/serial/by-id names), so a twin can
         # be unplugged and replugged behind the same path.
         self._link_dir = tempfile.mkdtemp(prefix="snake-twins-")
@@ -153,34 +173,32 @@ class Harness:
         self.bus_twin = None if "joints" in self.hil else MaestroTwin(
             crc_enabled=cfg.devices.joints.crc, link_path=os.path.join(self._link_dir, "maestro"),
             **maestro_board_settings(cfg))
-        pan_port = (self.hil["pan"] if "pan" in self.hil else self.pan_twin).port_path
-        joints_port = (self.hil["joints"] if "joints" in self.hil else self.bus_twin).port_path
-        h = cfg.harness
-        self.joint_zero_errors_rad = joint_zero_errors_rad(self.perturb, seed=h.seed)
-        self.sim_cals = _sim_calibrations(cfg, self.joint_zero_errors_rad)
-        self.realtime = realtime
-        camera_cls = AsyncRenderedCamera if realtime else RenderedCamera
+        pan_port = self.hil.get("pan", self.pan_twin).port_path
+        joints_port = self.hil.get("joints", self.bus_twin).port_path
+        return pan_port, joints_port
+
+    def _make_camera(self, cfg: Config):
+        """The rendering camera twin: at the configured size and rate unless perturbed."""
+        camera_cls = AsyncRenderedCamera if self.realtime else RenderedCamera
         # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
         cam = cfg.devices.camera  # the twin renders at the camera's size and rate
-        self.camera = camera_cls(self.model, self.data, self.idx.camera, cam.width, cam.height,
-                                 self.perturb.get("camera_fps", cam.fps), self.clock.now, seed=h.seed,
-                                 latency_s=self.perturb.get("camera_latency_s", 0.0),
-                                 pose_noise_m=self.perturb.get("pose_noise_m", 0.0))
-        controller = build_controller(cfg)
-        devices = build_devices(cfg, self.clock.now, camera=self.camera, pan_port=pan_port, joints_port=joints_port)
+        return camera_cls(self.model, self.data, self.idx.camera, cam.width, cam.height,
+                          self.perturb.get("camera_fps", cam.fps), self.clock.now, seed=cfg.harness.seed,
+                          latency_s=self.perturb.get("camera_latency_s", 0.0),
+                          pose_noise_m=self.perturb.get("pose_noise_m", 0.0))
+
+    def _open_session(self, config_path: str, controller, record: bool, out_dir: str | None, log_stream):
+        """(recorder, log) for the daemon: a run directory's session when recording, else a null recorder."""
         if record:
-            self.session = open_session(cfg, self._config_copy(config_path), getattr(controller, "card", None),
+            card = getattr(controller, "card", None)
+            self.session = open_session(self.cfg, self._config_copy(config_path), card,
                                         run_root=out_dir, stream=log_stream or sys.stderr, clock_now=self.clock.now)
         else:
             self.session = None
             self._log = structlog.get_logger("firmware_py")
         log = self.session.log if self.session else self._log
         rec = self.session.recorder if self.session else Recorder(None)
-        self.daemon = Daemon(cfg, devices, controller, build_localizer(cfg), self.clock, rec, log)
-        self.truth = Truth()
-        self.truth_writer = getattr(rec, "writer", None)
-        self.faults = FaultScheduler(faults, seed=h.seed)
-        self.faults.attach(self)
+        return rec, log
 
     def _config_copy(self, config_path: str) -> str:
         """The run directory keeps the config as run, overrides included."""
