@@ -32,8 +32,22 @@ def targets(learning: dict, evaluation: dict, bench: dict | None = None) -> list
     """(target, what we measured, met?) for each of the issues' targets; None = not measured. The training
     speed comes from `make bench` (one run on the whole machine) when build/bench.json is there; the sweep's
     trials share the cores, so their own wall time is not the figure."""
+    out = _training_targets(learning.get("hierarchical"), learning.get("end_to_end"), bench)
+    summ = {s["controller"]: s for s in (evaluation or {}).get("summary", [])}
+    hs, ls = summ.get("hierarchical"), summ.get("los")
+    if hs:
+        out += _suite_targets(hs)
+    if hs and ls:
+        out += _los_targets(hs, ls)
+    if hs and "hierarchical_no_head_penalty" in summ:
+        out.append(_head_penalty_target(hs, summ["hierarchical_no_head_penalty"]))
+    return out
+
+
+def _training_targets(h: dict | None, e: dict | None,
+                      bench: dict | None) -> list[tuple[str, str, bool | None]]:
+    """Training speed, and end-to-end's final return against the hierarchical one (the learning curves)."""
     out = []
-    h, e = learning.get("hierarchical"), learning.get("end_to_end")
     if bench and bench.get("train_1M_steps_min"):
         out.append(("1 M hierarchical training steps take at most 5 min (batched env)",
                     (f"{bench['train_1M_steps_min']:.1f} min per 1 M ({bench['train_steps_per_s']:.0f} steps/s, "
@@ -50,35 +64,43 @@ def targets(learning: dict, evaluation: dict, bench: dict | None = None) -> list
                     (f"{e['final_return']:.1f} ± {e.get('final_return_std', 0):.1f} vs {h['final_return']:.1f} ± "
                      f"{h.get('final_return_std', 0):.1f} (ratio {_fmt(ratio, 2)}; seeds {e.get('seeds')} / "
                      f"{h.get('seeds')})"), ratio is not None and ratio < 1 / 3))
-    summ = {s["controller"]: s for s in (evaluation or {}).get("summary", [])}
-    hs, ls = summ.get("hierarchical"), summ.get("los")
-    if hs:
-        out.append(("the hierarchical policy converges on 100 % of the suite, hard starts included",
-                    f"{hs['converged_frac']:.0%} (hard starts {_fmt(hs.get('converged_frac_hard'), 2)})",
-                    hs["converged_frac"] >= 1.0))
-        out.append(("… and reaches every target", f"{hs['success_frac']:.0%}", hs["success_frac"] >= 1.0))
-    if hs and ls:
-        hk, lk = _kinds(hs, "cross_track_mean"), _kinds(ls, "cross_track_mean")
-        ok = all(hk[k] is not None and lk[k] and hk[k] <= 1.1 * lk[k] for k in hk)
-        out.append(("cross-track mean after convergence ≤ 1.1 × tuned LOS's on every path kind",
-                    ", ".join(f"{k} {_fmt(hk[k])} vs {_fmt(lk[k])} m" for k in hk), ok))
-        hc, lc = hs.get("convergence_time_median_s"), ls.get("convergence_time_median_s")
-        out.append(("median convergence time ≤ tuned LOS's", f"{_fmt(hc, 1)} s vs LOS {_fmt(lc, 1)} s",
-                    hc is not None and lc is not None and hc <= lc))
-        hv, lv = hs.get("speed_mean_m_s"), ls.get("speed_mean_m_s")
-        out.append(("speed along the path ≥ 90 % of LOS's",
-                    f"{_fmt(hv)} vs LOS {_fmt(lv)} m/s ({_fmt(hv / lv if hv and lv else None, 2)})",
-                    hv is not None and lv is not None and hv >= 0.9 * lv))
-    if hs and "hierarchical_no_head_penalty" in summ:
-        ns = summ["hierarchical_no_head_penalty"]
-        drop = 1 - hs["head_swing_p95_rad"] / ns["head_swing_p95_rad"]
-        out.append(("with p_h, head_swing_p95_rad is at least 30 % lower than without it",
-                    (f"{hs['head_swing_p95_rad']:.3f} vs {ns['head_swing_p95_rad']:.3f} rad without p_h "
-                    f"({drop:+.0%} lower); tracking: cross-track {hs['cross_track_mean_m']:.3f} vs "
-                    f"{ns['cross_track_mean_m']:.3f} m, convergence median "
-                    f"{_fmt(hs.get('convergence_time_median_s'), 1)} vs "
-                    f"{_fmt(ns.get('convergence_time_median_s'), 1)} s"), drop >= 0.30))
     return out
+
+
+def _suite_targets(hs: dict) -> list[tuple[str, str, bool | None]]:
+    """The hierarchical policy's own figures on the evaluation suite."""
+    return [("the hierarchical policy converges on 100 % of the suite, hard starts included",
+             f"{hs['converged_frac']:.0%} (hard starts {_fmt(hs.get('converged_frac_hard'), 2)})",
+             hs["converged_frac"] >= 1.0),
+            ("… and reaches every target", f"{hs['success_frac']:.0%}", hs["success_frac"] >= 1.0)]
+
+
+def _los_targets(hs: dict, ls: dict) -> list[tuple[str, str, bool | None]]:
+    """The hierarchical policy against the tuned LOS controller on the same suite."""
+    out = []
+    hk, lk = _kinds(hs, "cross_track_mean"), _kinds(ls, "cross_track_mean")
+    ok = all(hk[k] is not None and lk[k] and hk[k] <= 1.1 * lk[k] for k in hk)
+    out.append(("cross-track mean after convergence ≤ 1.1 × tuned LOS's on every path kind",
+                ", ".join(f"{k} {_fmt(hk[k])} vs {_fmt(lk[k])} m" for k in hk), ok))
+    hc, lc = hs.get("convergence_time_median_s"), ls.get("convergence_time_median_s")
+    out.append(("median convergence time ≤ tuned LOS's", f"{_fmt(hc, 1)} s vs LOS {_fmt(lc, 1)} s",
+                hc is not None and lc is not None and hc <= lc))
+    hv, lv = hs.get("speed_mean_m_s"), ls.get("speed_mean_m_s")
+    out.append(("speed along the path ≥ 90 % of LOS's",
+                f"{_fmt(hv)} vs LOS {_fmt(lv)} m/s ({_fmt(hv / lv if hv and lv else None, 2)})",
+                hv is not None and lv is not None and hv >= 0.9 * lv))
+    return out
+
+
+def _head_penalty_target(hs: dict, ns: dict) -> tuple[str, str, bool | None]:
+    """The ablation: the head's swing with the head penalty p_h against the policy trained without it."""
+    drop = 1 - hs["head_swing_p95_rad"] / ns["head_swing_p95_rad"]
+    return ("with p_h, head_swing_p95_rad is at least 30 % lower than without it",
+            (f"{hs['head_swing_p95_rad']:.3f} vs {ns['head_swing_p95_rad']:.3f} rad without p_h "
+             f"({drop:+.0%} lower); tracking: cross-track {hs['cross_track_mean_m']:.3f} vs "
+             f"{ns['cross_track_mean_m']:.3f} m, convergence median "
+             f"{_fmt(hs.get('convergence_time_median_s'), 1)} vs "
+             f"{_fmt(ns.get('convergence_time_median_s'), 1)} s"), drop >= 0.30)
 
 
 def update_cards(learning: dict, evaluation: dict) -> None:
