@@ -233,28 +233,15 @@ class Ax12aTwin(PtyTwin):
             if unicast:
                 self._status(0)  # PING is answered whatever the status return level
         elif instruction == INST_READ:
-            if len(params) != 2:
-                error, data = ax.ERR_INSTRUCTION, b""
-            else:
-                error, data = self._read(params[0], params[1])
+            error, data = (ax.ERR_INSTRUCTION, b"") if len(params) != 2 else self._read(params[0], params[1])
             if unicast and level >= ax.STATUS_RETURN_READ:
                 self._status(error, data)
         elif instruction in (INST_WRITE, INST_REG_WRITE):
-            error = ax.ERR_INSTRUCTION if len(params) < 2 else self._check_write(params[0], params[1:])
-            if not error:
-                if instruction == INST_WRITE:
-                    error = self._apply_write(params[0], params[1:])
-                else:
-                    self._registered = (params[0], bytes(params[1:]))
-                    self._set("registered", 1)
+            error = self._write_instruction(instruction, params)
             if unicast and level == ax.STATUS_RETURN_ALL:
                 self._status(error)
         elif instruction == INST_ACTION:
-            error = ax.ERR_INSTRUCTION  # ACTION with nothing registered (e-Manual, Protocol 1.0 error bit 6)
-            if self._registered is not None:
-                error = self._apply_write(*self._registered)
-                self._registered = None
-                self._set("registered", 0)
+            error = self._action_instruction()
             if unicast and level == ax.STATUS_RETURN_ALL:
                 self._status(error)
         elif instruction == INST_RESET:
@@ -262,12 +249,36 @@ class Ax12aTwin(PtyTwin):
             if unicast and level == ax.STATUS_RETURN_ALL:
                 self._status(0)
         elif instruction == INST_SYNC_WRITE and servo_id == BROADCAST_ID and len(params) >= 2:
-            address, size = params[0], params[1]
-            for at in range(2, len(params) - size, size + 1):
-                if params[at] == me and not self._check_write(address, params[at + 1:at + 1 + size]):
-                    self._apply_write(address, params[at + 1:at + 1 + size])
+            self._sync_write_instruction(me, params)
         elif unicast:
             self._status(ax.ERR_INSTRUCTION)
+
+    def _write_instruction(self, instruction: int, params: bytes) -> int:
+        """WRITE applies at once; REG_WRITE holds the write until ACTION. The status packet's error byte."""
+        error = ax.ERR_INSTRUCTION if len(params) < 2 else self._check_write(params[0], params[1:])
+        if not error:
+            if instruction == INST_WRITE:
+                error = self._apply_write(params[0], params[1:])
+            else:
+                self._registered = (params[0], bytes(params[1:]))
+                self._set("registered", 1)
+        return error
+
+    def _action_instruction(self) -> int:
+        """The REG_WRITE held, applied now. The status packet's error byte."""
+        error = ax.ERR_INSTRUCTION  # ACTION with nothing registered (e-Manual, Protocol 1.0 error bit 6)
+        if self._registered is not None:
+            error = self._apply_write(*self._registered)
+            self._registered = None
+            self._set("registered", 0)
+        return error
+
+    def _sync_write_instruction(self, me: int, params: bytes) -> None:
+        """This servo's block of a broadcast SYNC_WRITE, if it has one (`me`: its ID when the packet came)."""
+        address, size = params[0], params[1]
+        for at in range(2, len(params) - size, size + 1):
+            if params[at] == me and not self._check_write(address, params[at + 1:at + 1 + size]):
+                self._apply_write(address, params[at + 1:at + 1 + size])
 
     # --------------------------------------------------------------------------------------- control table
     def _reset_memory(self) -> None:
