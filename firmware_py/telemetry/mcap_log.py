@@ -146,6 +146,21 @@ class TelemetryWriter:
         self.bytes_written = 0
         self.messages = 0
         self._warned: set[str] = set()
+        self._start_mcap(compression, clock_now, metadata)
+        try:
+            self._file = opener(self.path)
+        except OSError as exc:
+            self._degrade(exc, "open")
+            return
+        self.flush()  # header on disk at once: even a run killed in its first second leaves a valid file
+        self._thread = threading.Thread(target=self._run, name="telemetry-flush", daemon=True)
+        self._thread.start()
+        ref = weakref.ref(self)
+        atexit.register(lambda: (w := ref()) is not None and w.close())
+
+    def _start_mcap(self, compression: str, clock_now: Callable[[], float],
+                    metadata: dict[str, str] | None) -> None:
+        """The in-memory MCAP writer with its header, the `run` record and every topic's channel."""
         self._sink = _MemorySink()
         self._mcap = Writer(self._sink, chunk_size=1 << 30, compression=_compression(compression))
         self._mcap.start(profile="", library="snake-controller firmware_py.telemetry")
@@ -157,16 +172,6 @@ class TelemetryWriter:
             **{str(k): str(v) for k, v in (metadata or {}).items()}})
         for topic in TOPIC_SCHEMAS:
             self._channel(topic)
-        try:
-            self._file = opener(self.path)
-        except OSError as exc:
-            self._degrade(exc, "open")
-            return
-        self.flush()  # header on disk at once: even a run killed in its first second leaves a valid file
-        self._thread = threading.Thread(target=self._run, name="telemetry-flush", daemon=True)
-        self._thread.start()
-        ref = weakref.ref(self)
-        atexit.register(lambda: (w := ref()) is not None and w.close())
 
     # ---- control-thread API -------------------------------------------------------------------------
     @property
