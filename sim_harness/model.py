@@ -50,7 +50,10 @@ def parse_marker_map(marker_map: Mapping[str, Any] | Any) -> tuple[list[MarkerBo
     if not tag_size > 0:
         raise ValueError(f"marker map: tag_size_m must be > 0, got {tag_size}")
     boards = []
-    for m in _field(marker_map, "markers"):
+    markers = _field(marker_map, "markers")
+    if isinstance(markers, Mapping):  # firmware_py's MarkerMap holds them by id; the YAML as a list
+        markers = markers.values()
+    for m in markers:
         pos = tuple(float(v) for v in _field(m, "position_m"))
         if len(pos) != 3:
             raise ValueError(f"marker map: position_m must be [x, y, z], got {pos}")
