@@ -27,9 +27,21 @@ def twin():
         yield t
 
 
+class PatientPortHandler(dxl.PortHandler):
+    """The stock port handler with a longer reply timeout. The stock one waits 34 ms of wall-clock time, which a
+    twin thread on a busy 2-core test machine sometimes misses; that would measure the machine, not the
+    protocol. Framing, checksums and parsing stay the stock SDK's."""
+
+    SLACK_MS = 250.0
+
+    def setPacketTimeout(self, packet_length):
+        super().setPacketTimeout(packet_length)
+        self.packet_timeout += self.SLACK_MS
+
+
 @pytest.fixture
 def sdk(twin):
-    port = dxl.PortHandler(twin.port_path)
+    port = PatientPortHandler(twin.port_path)
     assert port.openPort()
     assert port.setBaudRate(1_000_000)
     yield port, dxl.PacketHandler(1.0)
