@@ -103,8 +103,7 @@ def maestro_board_settings(cfg: Config) -> dict:
 def _sim_calibrations(cfg: Config, zero_errors_rad: np.ndarray) -> list[JointCalibration]:
     """The simulated servos' own calibration: the config's, with each servo's true zero `zero_errors_rad` off
     (perturbation joint_zero_error_rad), so a joint commanded to q goes to q + error."""
-    return [JointCalibration(c.channel, c.neutral_us - c.direction * c.us_per_rad * float(e), c.us_per_rad,
-                             c.direction, c.min_us, c.max_us)
+    return [dataclasses.replace(c, neutral_us=c.neutral_us - c.direction * c.us_per_rad * float(e))
             for c, e in zip(cfg.devices.joints.channels, zero_errors_rad)]
 
 
@@ -247,12 +246,11 @@ class Harness:
         self.faults.apply(self.clock.now(), self)  # fault hooks for this instant, before the daemon sees it
         self._feed_pan_state()
         self.camera.capture()
-        policy_steps = self.daemon.stats.policy_steps
         t_tick = self.clock.now()
         self.daemon.tick()
         est = self.daemon.head_xy(t_tick)  # what the daemon believed of the head at t_tick, the truth's instant
         self.truth.est_xy[-1] = None if est is None else (float(est[0]), float(est[1]))
-        if self.daemon.stats.policy_steps != policy_steps:
+        if self.daemon.policy_step_ran:  # the flag its /tick record carries, which analysis reads
             self.truth.head_cmd_rad.append(float(self.daemon.joint_cmd[0]))
             self.truth.policy_t_s.append(self.clock.now())
         self._apply_commands()

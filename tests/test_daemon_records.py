@@ -33,7 +33,7 @@ def test_a_frozen_camera_reports_through_the_daemon_fault_report(tmp_path):
     run_for(d, clock, 1.0)
     cam.frozen = True
     run_for(d, clock, 0.5)
-    assert d.stats.frozen_frames == d.links.frames.frozen_frames >= 4
+    assert d.summary()["frozen_frames"] == d.links.frames.frozen_frames >= 4
     assert not any(t["new_fix"] for t in rec.ticks[-20:])
     seen = [f for f in rec.faults if f["event"] == "fault_seen"]
     assert seen[0]["kind"] == "camera_frozen" and seen[0]["state"] == "follow" and seen[0]["tick"] > 50

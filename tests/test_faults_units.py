@@ -246,7 +246,7 @@ def test_daemon_treats_identical_frames_as_no_frame(tmp_path):
     cam.frozen = True
     run_for(d, clock, d.cfg.localization.fix_stop_after_s + 0.2)
     assert d.sm.state == State.ACQUIRE and np.all(joints.sent[-1] == 0)
-    assert d.stats.frozen_frames >= 15 and d.summary()["faults_seen"]["camera_frozen"] >= 15
+    assert d.summary()["frozen_frames"] >= 15 and d.summary()["faults_seen"]["camera_frozen"] >= 15
     assert rec.faults[0]["event"] == "fault_seen" and rec.faults[0]["kind"] == "camera_frozen"
     cam.frozen = False
     run_for(d, clock, 0.3)

@@ -38,7 +38,6 @@ class TickRecord:
     fixes: int = 0
     policy_steps: int = 0
     faults: dict = field(default_factory=dict)  # faults that stopped the robot, by kind
-    frozen_frames: int = 0
 
 
 class Daemon:
@@ -145,7 +144,6 @@ class Daemon:
     def _sense(self, t: float) -> None:
         """The newest frame (never waiting: the loop owns the time), the pan angle, and a fix if one came."""
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
-        self.stats.frozen_frames = self.links.frames.frozen_frames
         pan_now = self.links.pan.read_angle(t)
         if pan_now is not None:
             self.pan_meas_rad = pan_now
@@ -247,12 +245,12 @@ class Daemon:
 
     def _policy_step(self, t: float) -> None:
         self.stats.policy_steps += 1
+        self.policy_step_ran = True  # the step's head command is φ¹ at a policy step, goal or not
         if self.follower.goal_reached(self.head_xy(t)):
             self.joint_cmd = np.zeros(self.gait.n_joints)
             self.sm.go(State.GOAL, t, f"target reached (d_e = {self.path_state.d_e_m:.3f} m)")
             self.exit_code = 0
             return
-        self.policy_step_ran = True
         head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
         self.follower.act(t, self.controller, head_yaw, self.joint_cmd)
 

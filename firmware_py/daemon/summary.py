@@ -21,7 +21,7 @@ def daemon_summary(d) -> dict:
         "faults_seen": dict(sorted(d.report.seen.items())),
         "retries": {"pan": links.pan.health.retries, "joints": links.joints.health.retries},
         "recoveries": {"pan": links.pan.health.recoveries, "joints": links.joints.health.recoveries},
-        "frozen_frames": stats.frozen_frames,
+        "frozen_frames": links.frames.frozen_frames,
         "transitions": [
             {"t_s": tr.t_s, "old": tr.old.value, "new": tr.new.value, "reason": tr.reason}
             for tr in d.sm.history

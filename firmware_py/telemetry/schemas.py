@@ -33,7 +33,8 @@ TICK_SCHEMA = {
         "t_s": {"type": "number", "description": "run time from the injected monotonic clock"},
         "tick": INT,
         "state": {"type": "string", "description": "daemon state machine state"},
-        "policy_step": {"type": "boolean", "description": "a policy step (controller.act) ran on this tick"},
+        "policy_step": {"type": "boolean",
+                        "description": "a policy step ran on this tick (the target check, then controller.act)"},
         "new_fix": {"type": "boolean", "description": "a new marker fix arrived on this tick"},
         "frame_id": {"type": ["integer", "null"], "description": "camera frame consumed this tick; null: none new"},
         "detections": _obj(

@@ -19,7 +19,8 @@ def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, det
                  pan_meas_rad: float | None, controller_kind: str, d_p_m: float | None, d_e_m: float | None,
                  phi_o_rad: float, joint_cmd_rad: list, compute_s: float, period_s: float, deadline_miss: bool,
                  policy_step: bool, new_fix: bool) -> dict:
-    """`policy_step`: controller.act ran on this tick; `new_fix`: a new marker fix arrived on this tick."""
+    """`policy_step`: a policy step ran on this tick (the target check, then controller.act); `new_fix`: a new
+    marker fix arrived on this tick."""
     return {
         "t_s": t_s,
         "tick": tick,
