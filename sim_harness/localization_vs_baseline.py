@@ -23,11 +23,11 @@ import cv2
 import numpy as np
 import pupil_apriltags
 
+from firmware_py.angles import wrap_angle
 from firmware_py.config import load_config
 from firmware_py.daemon.factory import build_localizer
 from firmware_py.devices.base import Frame
 from firmware_py.localization.detector import free_detector
-from firmware_py.localization.geometry import wrap_angle
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 

@@ -5,17 +5,21 @@ import sys
 FORBIDDEN = ("mujoco", "torch", "gymnasium", "matplotlib", "sim_harness")
 
 
-def test_device_modules_import_no_sim_or_training_library():
+def assert_imports_nothing_forbidden(modules: str) -> None:
+    """Import `modules` in a fresh interpreter; none of FORBIDDEN may come along."""
     code = (
-        "import sys\n"
-        "import firmware_py.devices, firmware_py.devices.camera_v4l2, firmware_py.devices.dynamixel, "
-        "firmware_py.devices.maestro\n"
+        f"import sys, {modules}\n"
         f"bad = [m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}]\n"
         "print(bad)\n"
         "sys.exit(1 if bad else 0)\n"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_device_modules_import_no_sim_or_training_library():
+    assert_imports_nothing_forbidden("firmware_py.devices, firmware_py.devices.camera_v4l2, "
+                                     "firmware_py.devices.dynamixel, firmware_py.devices.maestro")
 
 
 def test_interfaces_import_without_drivers():
@@ -26,11 +30,4 @@ def test_interfaces_import_without_drivers():
 
 def test_the_robot_cli_imports_no_sim_or_training_library():
     """`python -m firmware_py` imports its whole command set at the top: still nothing of the simulator's."""
-    code = (
-        "import sys, firmware_py.cli\n"
-        f"bad = [m for m in sys.modules if m.split('.')[0] in {FORBIDDEN!r}]\n"
-        "print(bad)\n"
-        "sys.exit(1 if bad else 0)\n"
-    )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=False)
-    assert result.returncode == 0, result.stdout + result.stderr
+    assert_imports_nothing_forbidden("firmware_py.cli")

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import wrap_angle
+from firmware_py.angles import wrap_angle
 
 _MIN_DEPTH_M = 0.05  # a corner nearer than this to the image plane (or behind it) makes a start invalid
 N_PARAMS = 6  # x, y, z, ψ, roll, pitch

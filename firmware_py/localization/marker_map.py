@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
 from firmware_py.yaml_file import read_yaml_file
 
-from .geometry import tag_rotation_in_world, wrap_angle
+from .geometry import tag_rotation_in_world
 
 _TOP_KEYS = {"tag_family", "tag_size_m", "markers"}
 # The families pupil-apriltags detects, with their number of codes (valid ids are 0 … n − 1): a map naming

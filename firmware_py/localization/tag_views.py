@@ -9,8 +9,10 @@ import math
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
+
 from .detector import Detection
-from .geometry import camera_in_tag_m, camera_position_world_m, camera_yaw_rad, theta_ac_rad, wrap_angle
+from .geometry import camera_in_tag_m, camera_position_world_m, camera_yaw_rad, theta_ac_rad
 from .marker_map import Marker
 
 _ROLL = np.array([[(i + k) % 4 for i in range(4)] for k in range(4)])  # row k: detected index of corner i

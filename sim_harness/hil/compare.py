@@ -14,7 +14,6 @@ import sys
 import tempfile
 
 from firmware_py.config import load_config
-from firmware_py.devices.dynamixel import PanCalibration
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 from sim_harness.twins import Ax12aTwin
 
@@ -29,7 +28,7 @@ def compare(path: str = "line:y=0.5", duration_s: float = 20.0, controller: str 
         with tempfile.TemporaryDirectory() as tmp:
             link = os.path.join(tmp, "real-ax12a")
             p = cfg.devices.pan
-            with Ax12aTwin(servo_id=p.id, calibration=PanCalibration(p.zero_ticks, p.direction),
+            with Ax12aTwin(servo_id=p.id, calibration=p,  # devices.pan is a PanCalibration
                            moves_itself=True, link_path=link):
                 hil = Harness(cfg, DEFAULT_CONFIG, None, False, quiet, hil={"pan": link}).run().summary
     out = {"path": path, "duration_s": duration_s, "controller": controller}
