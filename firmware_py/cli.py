@@ -59,13 +59,25 @@ def cmd_run(args) -> int:
         session.log.error("startup_failed", error=f"{type(exc).__name__}: {exc}")
         daemon.go_safe(f"startup failed: {exc}", code=1)
         code = 1
+    except BaseException as exc:  # a bug outside the tick, or KeyboardInterrupt: the safe pose before the exit
+        code = daemon.fail(exc)
+        if not isinstance(exc, Exception):
+            raise
     finally:
+        _finish_run(daemon, session, notifier, devices, code)
+    return code
+
+
+def _finish_run(daemon, session, notifier, devices, code: int) -> None:
+    """Summary, telemetry closed, ports closed: each step on its own, so a failing one cannot keep the ports
+    open (the servos would hold whatever they were last sent)."""
+    try:
         notifier.stopping()
         summary = daemon.summary()
         session.log.info("run_finished", final_state=summary["final_state"], exit_code=code)
         session.finish(summary)
+    finally:
         devices.close_all()
-    return code
 
 
 def cmd_check(args) -> int:

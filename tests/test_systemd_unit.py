@@ -47,6 +47,35 @@ def test_unit_settings():
         assert k not in s, k
 
 
+def _runs_before_refused(cycle_s: float, interval_s: float, burst: int, horizon_s: float = 4 * 3600.0) -> int | None:
+    """How many times systemd starts a unit that fails `cycle_s` after each start (run time + RestartSec)
+    before its start rate limit refuses a start (src/basic/ratelimit.c: a window opens at a start and counts
+    the starts in it; once it is older than the interval the next start opens a new one; a start beyond
+    `burst` in one window is refused and the unit stays failed); None if none is refused within the horizon."""
+    window_start, in_window, starts, t = None, 0, 0, 0.0
+    while t <= horizon_s:
+        if window_start is None or t - window_start > interval_s:
+            window_start, in_window = t, 0
+        in_window += 1
+        if in_window > burst:
+            return starts
+        starts += 1
+        t += cycle_s
+    return None
+
+
+def test_start_limit_stops_a_crash_loop_whatever_its_cycle():
+    """A daemon that faults at the same point of every run must stop being restarted: at once (a bad config),
+    after the start-up (2 s straightening, up to 15 s of search), or minutes into following. One fault now
+    and then is restarted."""
+    unit, service = _unit()["Unit"], _unit()["Service"]
+    interval_s, burst = float(unit["StartLimitIntervalSec"][-1]), int(unit["StartLimitBurst"][-1])
+    restart_s = float(service["RestartSec"][-1])
+    for run_s in (0.5, 10.0, 20.0, 60.0, 180.0):  # 10 s: the old 5 starts in 60 s restarted it for ever
+        assert _runs_before_refused(run_s + restart_s, interval_s, burst) == burst, run_s
+    assert burst >= 2 and _runs_before_refused(1800.0, interval_s, burst) is None  # one fault per half hour
+
+
 def _verify_copy(tmp_path: Path, with_dropin: bool) -> Path:
     """verify refuses a unit whose ExecStart binary is missing (it is, off the robot) and --root does not
     apply to that check in systemd 252, so verify a copy whose ExecStart names this interpreter; the rest

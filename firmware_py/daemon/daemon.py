@@ -10,6 +10,7 @@ comes from the injected clock, compute time from the injected perf counter (for 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +21,7 @@ from firmware_py.daemon.fault_report import FaultReport
 from firmware_py.daemon.follow import PathFollower
 from firmware_py.daemon.head_track import HeadEstimate, PanHistory, body_bend_rad
 from firmware_py.daemon.links import Devices, supervise
+from firmware_py.daemon.stages import Stage
 from firmware_py.daemon.startup import ready_process, self_check
 from firmware_py.daemon.states import TERMINAL, State, StateMachine
 from firmware_py.daemon.summary import daemon_summary
@@ -65,6 +67,7 @@ class Daemon:
         self.frame_id: int | None = None
         self.new_fix = self.policy_step_ran = False  # on this tick, for /tick
         self.exit_code = 0
+        self.stage = Stage.STARTUP  # where the loop is: an unexpected exception reports it
 
     @property
     def fix(self):
@@ -80,6 +83,7 @@ class Daemon:
     def open(self) -> None:
         """Connect every device and self-check; STARTUP then straightens the body in the loop."""
         self.sm.since_s = self.clock.now()
+        self.stage = Stage.STARTUP
         self_check(self.dev, self.log)
         ready_process(self.cfg, self.log)
         if self.notifier:
@@ -105,7 +109,14 @@ class Daemon:
                 self.go_safe("run duration reached", code=0)
                 break
             self.tick()
+            self.stage = Stage.RUN
             self.pacer.wait()
+        return self.exit_code
+
+    def fail(self, exc: BaseException) -> int:
+        """An exception outside the tick (start-up, the loop's pacing, the CLI around it): handled as in a tick
+        (a fault of its kind, or an `internal` one), so the robot is left in the safe pose. The exit code."""
+        self._stop_on_exception(self.clock.now(), exc)
         return self.exit_code
 
     # --------------------------------------------------------------------------------------------- the tick
@@ -114,27 +125,54 @@ class Daemon:
         p0 = self.perf()
         self.tick_index += 1
         self.new_fix = self.policy_step_ran = False
-        try:
-            if self.stop_requested:
-                self.go_safe(self.stop_requested, code=0)
-            else:
-                self._step(t)
-        except DeviceError as exc:
-            self._fault(t, "device", f"{type(exc).__name__}: {exc}")
-        except ControllerFault as exc:
-            self.report.count("controller_output")
-            self._fault(t, "controller", str(exc))
+        self._guarded(t, lambda: self._step(t))
         compute_s = self.perf() - p0
         miss = compute_s > self.tick_period_s
         self.stats.compute.add(compute_s * 1e3)
         self.stats.deadline_misses += miss
         self._check_overrun(t, miss, compute_s)
-        self._record(t, compute_s, miss)
-        if self.notifier and not miss and self.sm.state not in (State.FAULT,):
-            self.notifier.maybe_watchdog(t)  # only a healthy loop keeps systemd's watchdog fed
+        self._guarded(t, lambda: self._record(t, compute_s, miss))
         return self.sm.state
 
+    def _guarded(self, t: float, work: Callable[[], None]) -> None:
+        """The last line of defence. A device error and a bad controller output are faults of their kind; any
+        other exception is a bug: an `internal` fault, its stage and traceback in the event log. Either way
+        the robot goes to the safe pose on this tick; if that path itself raises, _last_resort still does."""
+        try:
+            work()
+        except Exception as exc:  # noqa: BLE001 - this is the one place that catches everything
+            self._stop_on_exception(t, exc)
+
+    def _stop_on_exception(self, t: float, exc: BaseException) -> None:
+        try:
+            self._on_exception(t, exc)
+        except Exception as fault_exc:  # noqa: BLE001 - the fault path failed: stop with nothing fancy
+            self._last_resort(t, exc, fault_exc)
+
+    def _on_exception(self, t: float, exc: BaseException) -> None:
+        if isinstance(exc, DeviceError):
+            self._fault(t, "device", f"{type(exc).__name__}: {exc}")
+        elif isinstance(exc, ControllerFault):
+            self.report.count("controller_output")
+            self._fault(t, "controller", str(exc))
+        else:
+            self._fault(t, "internal", self.report.internal(t, self.stage.value, exc))
+
+    def _last_resort(self, t: float, exc: BaseException, fault_exc: Exception) -> None:
+        """The fault path raised too (a broken recorder, say): the safe pose straight to the devices and
+        SAFE, without the bookkeeping that just failed. The process then closes the ports and exits 1."""
+        if self.sm.state is not State.FAULT:  # in FAULT the fault was counted before the path broke
+            self.stats.faults["internal"] = self.stats.faults.get("internal", 0) + 1
+        self.exit_code = 1
+        self._hold_safe_pose()
+        self._send_safe_pose()
+        self.sm.halt(t, f"internal: {type(exc).__name__}: {exc}; then in the fault path "
+                        f"{type(fault_exc).__name__}: {fault_exc}")
+
     def _step(self, t: float) -> None:
+        if self.stop_requested:
+            self.go_safe(self.stop_requested, code=0)
+            return
         self._sense(t)
         HANDLERS.get(self.sm.state, Daemon._hold_safe_pose)(self, t)
         if self.sm.state == State.SAFE:
@@ -143,7 +181,9 @@ class Daemon:
 
     def _sense(self, t: float) -> None:
         """The newest frame (never waiting: the loop owns the time), the pan angle, and a fix if one came."""
+        self.stage = Stage.FRAME_READ
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
+        self.stage = Stage.PAN_READ
         pan_now = self.links.pan.read_angle(t)
         if pan_now is not None:
             self.pan_meas_rad = pan_now
@@ -154,6 +194,7 @@ class Daemon:
         if frame is None:
             return
         self.stats.frames += 1
+        self.stage = Stage.LOCALISATION
         fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
         if fix is not None:
             self.stats.fixes += 1
@@ -162,10 +203,12 @@ class Daemon:
 
     def _actuate(self, t: float) -> None:
         """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal."""
+        self.stage = Stage.JOINT_SEND
         if self.sm.state != State.RECOVER and not self.links.joints.send(t, self.joint_cmd):
             self.sm.go(State.RECOVER, t, f"joint bus lost ({self.links.joints.health.last_error})")
             if self._give_up_on_joints(t):
                 return
+        self.stage = Stage.PAN_SEND
         self.links.pan.set_goal(t, self.pan_cmd_rad, self.cfg.pan.speed_rad_s)
         reason = self.links.pan.give_up_reason(t)
         if reason is not None:
@@ -203,6 +246,7 @@ class Daemon:
                 return
         loc = self.cfg.localization
         scale = 1.0 if self.fix_age_s(t) <= loc.fix_slow_after_s else loc.slow_amplitude_scale
+        self.stage = Stage.GAIT
         self.joint_cmd = self.follower.joint_command(t, scale)
         self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
 
@@ -252,9 +296,11 @@ class Daemon:
             self.exit_code = 0
             return
         head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
+        self.stage = Stage.CONTROLLER
         self.follower.act(t, self.controller, head_yaw, self.joint_cmd)
 
     def _point_pan_at_marker(self, t: float) -> None:
+        self.stage = Stage.PAN_AIM
         if self.fix is not None:
             self.pan_cmd_rad = self.loc.pan_command(self.head.yaw_rad(self.joint_cmd), self.cfg.pan.limit_rad,
                                                     self.head_xy(t))
@@ -268,11 +314,14 @@ class Daemon:
         self._send_safe_pose()
 
     def _send_safe_pose(self) -> None:
-        try:
-            self.dev.joints.send_angles(self.joint_cmd)
-            self.dev.pan.set_goal(0.0, self.cfg.pan.speed_rad_s)
-        except DeviceError as exc:  # the device that failed may be the one we need: log and carry on
-            self.log.error("safe_pose_not_sent", error=str(exc))
+        """Straight to the drivers (not through the supervisors' backoff), each device on its own: the one
+        that failed may be the one we need, and a bug in one driver must not keep the other's pose back."""
+        for device, send in (("joints", lambda: self.dev.joints.send_angles(np.zeros(self.gait.n_joints))),
+                             ("pan", lambda: self.dev.pan.set_goal(0.0, self.cfg.pan.speed_rad_s))):
+            try:
+                send()
+            except Exception as exc:  # noqa: BLE001 - log and carry on: the other device, then the exit
+                self.log.error("safe_pose_not_sent", device=device, error=f"{type(exc).__name__}: {exc}")
 
     def _fault(self, t: float, kind: str, reason: str) -> None:
         if self.sm.state in TERMINAL:
@@ -310,6 +359,7 @@ class Daemon:
             self.notifier.status(f"state={tr.new.value} ({tr.reason})")
 
     def _record(self, t: float, compute_s: float, miss: bool) -> None:
+        self.stage = Stage.TELEMETRY
         fix, ps = self.fix, self.path_state
         self.rec.tick(tick_message(
             t_s=t, tick=self.tick_index, state=self.sm.state.value, frame_id=self.frame_id,
@@ -320,6 +370,8 @@ class Daemon:
             d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=self.follower.output.gait_offset_rad,
             joint_cmd_rad=self.joint_cmd.tolist(), compute_s=compute_s, period_s=self.tick_period_s,
             deadline_miss=miss, policy_step=self.policy_step_ran, new_fix=self.new_fix))
+        if self.notifier and not miss and self.sm.state not in (State.FAULT,):
+            self.notifier.maybe_watchdog(t)  # only a healthy loop keeps systemd's watchdog fed
 
     def summary(self) -> dict:
         return daemon_summary(self)

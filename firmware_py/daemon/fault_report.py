@@ -8,6 +8,8 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from firmware_py.daemon.stages import traceback_text
+
 
 @dataclass
 class FaultLog:
@@ -49,6 +51,23 @@ class FaultReport:
         n = self.fault_log.note(kind, t_s)
         if n is not None:
             self.event(t_s, "fault_seen", reason, kind=kind, count_since_last_report=n, **detail)
+
+    def internal(self, t_s: float, stage: str, exc: BaseException) -> str:
+        """A bug caught by the last line of defence: one event-log line with the stage and the traceback,
+        then the /fault record. The log line goes first and the record may fail: the recorder may be the
+        part that is broken. Returns the reason for the state transition."""
+        tick, state = self.where()
+        reason = f"{stage}: {type(exc).__name__}: {exc}"
+        self.log.error("internal_fault", reason=reason, stage=stage, tick=tick, state=state, t_s=round(t_s, 4),
+                       traceback=traceback_text(exc))
+        report = getattr(self.rec, "fault", None)
+        try:
+            if report is not None:
+                report({"t_s": t_s, "tick": tick, "event": "internal_fault", "state": state, "reason": reason,
+                        "stage": stage, "traceback": traceback_text(exc)})
+        except Exception as rec_exc:  # noqa: BLE001 - the log line above has it; the stop must go on
+            self.log.error("internal_fault_not_recorded", error=f"{type(rec_exc).__name__}: {rec_exc}")
+        return reason
 
     def event(self, t_s: float, event: str, reason: str, level: str = "warning", **detail) -> None:
         tick, state = self.where()

@@ -13,6 +13,11 @@ class Recorder:
         self.writer = writer
         self.camera_height_m, self.camera_ahead_m = camera_height_m, camera_ahead_m
 
+    @property
+    def degraded(self) -> bool:
+        """Telemetry stopped (a full disk, or a failure in the writer's thread): control goes on without it."""
+        return self.writer is not None and bool(self.writer.degraded)
+
     def tick(self, msg: dict) -> None:
         if self.writer is not None:
             self.writer.write("/tick", msg["t_s"], msg)

@@ -58,5 +58,16 @@ class StateMachine:
         if self._on_change:
             self._on_change(tr)
 
+    def halt(self, t_s: float, reason: str) -> None:
+        """SAFE without the on-change callback: only for the last resort, when the fault path itself failed
+        (the callback records the transition, and the recorder may be what is broken)."""
+        self.history.append(Transition(t_s, self.state, State.SAFE, reason))
+        self.state, self.since_s = State.SAFE, t_s
+        try:
+            self._log.error("state", old=self.history[-1].old.value, new=State.SAFE.value, reason=reason,
+                            t_s=round(t_s, 4))
+        except Exception:  # noqa: BLE001, S110 - nothing more to do about a log that fails here
+            pass
+
     def time_in_state(self, t_s: float) -> float:
         return t_s - self.since_s

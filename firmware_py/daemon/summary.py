@@ -22,6 +22,7 @@ def daemon_summary(d) -> dict:
         "retries": {"pan": links.pan.health.retries, "joints": links.joints.health.retries},
         "recoveries": {"pan": links.pan.health.recoveries, "joints": links.joints.health.recoveries},
         "frozen_frames": links.frames.frozen_frames,
+        "telemetry_degraded": d.rec.degraded,  # the recorder stopped writing; the robot drove on
         "transitions": [
             {"t_s": tr.t_s, "old": tr.old.value, "new": tr.new.value, "reason": tr.reason}
             for tr in d.sm.history

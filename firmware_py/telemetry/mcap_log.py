@@ -245,6 +245,9 @@ class TelemetryWriter:
             except (OSError, ValueError, McapError) as exc:
                 self._degrade(exc, "write")
                 return False
+            except Exception as exc:  # noqa: BLE001 - a bug in the flusher: degraded, reported, never raised
+                self._degrade(exc, "flush (unexpected)")
+                return False
         return True
 
     def close(self) -> None:
@@ -276,6 +279,7 @@ class TelemetryWriter:
             "telemetry writing stopped; data already written is kept",
             path=self.path, stage=where, error=repr(exc), errno=getattr(exc, "errno", None),
             bytes_written=self.bytes_written,
+            exc_info=None if isinstance(exc, (OSError, MemoryError)) else exc,  # a bug: its traceback too
         )
         # The file stays open until close(): closing it here could race a write blocked in the flusher.
 
