@@ -1,6 +1,8 @@
 """Fault injection for the harness: `--faults SPEC` parsed, scheduled on the simulated clock and applied to the
 twins, the camera and the controller before every daemon tick. Nothing here touches the daemon: it meets the
-faults through its real drivers, as it would on the robot. docs/faults.md has what the daemon does about each.
+faults through its real drivers, as it would on the robot; the two exceptions wrap a part the daemon holds, as a
+bug would sit inside it: `policy_nan` its controller, `bug` the part its stage names (BUG_SEAMS).
+docs/faults.md has what the daemon does about each.
 
 Spec: `KIND[:key=value,...]` joined by `;`, times in seconds of run time (the simulated clock), e.g.
 `camera_drop:rate=0.3;marker_occlusion:t=10-13;joint_bus_timeout:t=20-20.5;policy_nan:t=30`.
@@ -14,10 +16,13 @@ from __future__ import annotations
 import math
 import random
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from firmware_py.config import ConfigError
-from firmware_py.controllers.base import Controller, ControlOutput
+from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
+from firmware_py.daemon.stages import Stage
 from firmware_py.devices.dynamixel import ax12a_table as ax
 
 PAN_ERROR_BITS = {"overload": ax.ERR_OVERLOAD, "overheat": ax.ERR_OVERHEATING, "voltage": ax.ERR_INPUT_VOLTAGE}
@@ -36,7 +41,24 @@ KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
     "joint_bus_unplug": (("t",), (), "unplugs"),
     "policy_nan": (("t",), (), "NaN outputs"),
     "overrun": (("t", "ms"), (), "ticks delayed"),
+    "bug": (("stage", "t"), (), "exceptions raised"),
 }
+
+# bug:stage=… → the part of a harness's daemon whose method raises, and the method: each is what the daemon
+# calls in that stage of its tick (firmware_py.daemon.stages.Stage)
+BUG_SEAMS: dict[str, tuple[Callable[[Any], object], str]] = {
+    Stage.FRAME_READ.value: (lambda h: h.camera, "read_latest"),
+    Stage.LOCALISATION.value: (lambda h: h.daemon.loc, "update"),
+    Stage.CONTROLLER.value: (lambda h: h.daemon.controller, "act"),
+    Stage.GAIT.value: (lambda h: h.daemon.follower, "joint_command"),
+    Stage.JOINT_SEND.value: (lambda h: h.daemon.links.joints, "send"),
+    Stage.PAN_SEND.value: (lambda h: h.daemon.links.pan, "set_goal"),
+    Stage.TELEMETRY.value: (lambda h: h.daemon.rec, "tick"),
+}
+
+
+class InjectedBug(RuntimeError):
+    """What `bug:stage=…` raises: an exception of no kind the daemon handles, as a bug in that stage would."""
 
 
 class FaultSpecError(ConfigError):
@@ -53,6 +75,7 @@ class Fault:
     bit: str = ""
     ms: float = 0.0
     marker_id: int | None = None
+    stage: str = ""
     text: str = ""
 
     def active(self, t_s: float) -> bool:
@@ -123,6 +146,10 @@ def parse_faults(spec: str | None) -> list[Fault]:
             if values["bit"] not in PAN_ERROR_BITS:
                 raise _fail(part, f"bit={values['bit']!r}: expected one of {', '.join(PAN_ERROR_BITS)}")
             kw["bit"] = values["bit"]
+        if "stage" in values:
+            if values["stage"] not in BUG_SEAMS:
+                raise _fail(part, f"stage={values['stage']!r}: expected one of {', '.join(BUG_SEAMS)}")
+            kw["stage"] = values["stage"]
         if kind in ("camera_freeze", "marker_occlusion", "pan_timeout", "joint_bus_timeout", "overrun") and kw["point"]:
             raise _fail(part, f"{kind} needs an interval t=START-END")
         faults.append(Fault(**kw))
@@ -131,21 +158,27 @@ def parse_faults(spec: str | None) -> list[Fault]:
 
 class NanController(Controller):
     """policy_nan: the daemon's controller, wrapped by the harness (the controller is behind an interface, so
-    this is injection, not a daemon change). At the chosen times its output is NaN."""
+    this is injection, not a daemon change). At the chosen times its output is NaN.
 
-    def __init__(self, inner: Controller, faults: list[Fault], clock):
+    Everything the daemon reads of a controller is delegated by name (no __getattr__: Controller's own class
+    attributes, such as `obs_layout`, would answer for the wrapped controller and misreport it)."""
+
+    def __init__(self, inner: Controller, faults: list[Fault], clock: Callable[[], float]):
         self.inner, self.faults, self.clock = inner, faults, clock
         self.name = inner.name
+        self.obs_layout = inner.obs_layout  # the observation the wrapped policy reads (its card's layout)
         self.fired: set[Fault] = set()
         self.nan_outputs = 0
 
-    def __getattr__(self, name):  # card, params, ... of the wrapped controller
-        return getattr(self.inner, name)
+    @property
+    def card(self) -> dict | None:
+        """The wrapped policy's model card (None for a controller without one)."""
+        return getattr(self.inner, "card", None)
 
     def reset(self) -> None:
         self.inner.reset()
 
-    def act(self, inp) -> ControlOutput:
+    def act(self, inp: ControlInput) -> ControlOutput:
         out = self.inner.act(inp)
         t = self.clock()
         due = [f for f in self.faults if (f.point and f not in self.fired and t + 1e-9 >= f.t0_s)
@@ -159,6 +192,35 @@ class NanController(Controller):
         return ControlOutput(gait_offset_rad=math.nan)
 
 
+class BugInjector:
+    """bug: the method the stage names (BUG_SEAMS) raises InjectedBug on its first call at or after t=A, or
+    on every call within t=A-B; the daemon's own method runs otherwise. Replaced on the instance only."""
+
+    def __init__(self, harness: Any, faults: list[Fault], clock: Callable[[], float]):
+        self.faults, self.clock = faults, clock
+        self.fired: set[Fault] = set()
+        self.raised = 0
+        for stage in sorted({f.stage for f in faults}):
+            part_of, method = BUG_SEAMS[stage]
+            part = part_of(harness)
+            setattr(part, method, self._raising(stage, getattr(part, method)))
+
+    def _raising(self, stage: str, original: Callable[..., Any]) -> Callable[..., Any]:
+        mine = [f for f in self.faults if f.stage == stage]
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            t = self.clock()
+            due = [f for f in mine if (f.point and f not in self.fired and t + 1e-9 >= f.t0_s)
+                   or (not f.point and f.active(t))]
+            if not due:
+                return original(*args, **kwargs)
+            self.fired.update(due)
+            self.raised += 1
+            raise InjectedBug(f"bug injected in stage {stage} at t = {t:.2f} s ({due[0].text})")
+
+        return call
+
+
 @dataclass
 class FaultScheduler:
     """Sets the fault hooks for the current simulated time; the harness calls apply() before each tick."""
@@ -169,6 +231,7 @@ class FaultScheduler:
     _active: set = field(default_factory=set)
     _unplugged_by_us: set = field(default_factory=set)
     _nan: NanController | None = None
+    _bugs: BugInjector | None = None
     delayed_ticks: int = 0
 
     def attach(self, harness) -> None:
@@ -181,6 +244,9 @@ class FaultScheduler:
         if nan:
             self._nan = NanController(harness.daemon.controller, nan, harness.clock.now)
             harness.daemon.controller = self._nan
+        bugs = [f for f in self.faults if f.kind == "bug"]
+        if bugs:  # after the NaN wrapper: a controller bug is raised from the controller the daemon holds
+            self._bugs = BugInjector(harness, bugs, harness.clock.now)
 
     def apply(self, t_s: float, harness) -> None:
         cam, pan, bus = harness.camera, harness.pan_twin, harness.bus_twin
@@ -247,6 +313,8 @@ class FaultScheduler:
                 out[kind] = self._nan.nan_outputs if self._nan else 0
             elif kind == "overrun":
                 out[kind] = self.delayed_ticks
+            elif kind == "bug":
+                out[kind] = self._bugs.raised if self._bugs else 0
             else:
                 out[kind] = self.onsets[kind]
         return out

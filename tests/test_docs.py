@@ -62,6 +62,7 @@ NOT_REFERENCES = {
     "detector.free_detector": "a method of a pupil_apriltags.Detector instance (the third-party class)",
     "faults.controller": "a field of the run summary's `faults` counts (docs/faults.md), not sim_harness.faults",
     "faults.overrun": "as faults.controller",
+    "faults.internal": "as faults.controller",
 }
 
 
