@@ -38,7 +38,7 @@ def test_design_example_parses():
 def test_every_kind_parses():
     spec = ("camera_drop:rate=0.1,t=1-2;camera_freeze:t=1-2;marker_occlusion:t=1-2,id=3;pan_timeout:t=1-2;"
             "pan_corrupt:rate=0.01;pan_error:bit=overload,t=4;joint_bus_timeout:t=1-2;joint_bus_corrupt:rate=0.02;"
-            "joint_bus_unplug:t=1-2;pan_unplug:t=1-2;policy_nan:t=3;overrun:t=1-2,ms=30")
+            "joint_bus_unplug:t=1-2;pan_unplug:t=1-2;policy_nan:t=3;overrun:t=1-2,ms=30;bug:stage=gait,t=3")
     assert {f.kind for f in parse_faults(spec)} == set(KINDS)
 
 
@@ -51,6 +51,7 @@ def test_every_kind_parses():
     ("marker_occlusion:t=13-10", "END must be after START"),
     ("marker_occlusion:t=10", "marker_occlusion needs an interval t=START-END"),
     ("pan_error:bit=smoke,t=3", "bit='smoke': expected one of overload, overheat, voltage"),
+    ("bug:stage=brain,t=3", "stage='brain': expected one of frame_read, localisation, controller, gait"),
     ("overrun:t=1-2", "overrun needs ms="),
     ("policy_nan:t=soon", "t='soon': expected a number"),
 ])
