@@ -124,3 +124,34 @@ def test_every_tick_is_recorded_with_the_telemetry_fields(tmp_path):
                          "joints", "timing"}
     assert len(last["joints"]["cmd_rad"]) == 8 and last["timing"]["compute_ms"] > 0
     assert sum(1 for t in rec.ticks if t["frame_id"] is not None) == pytest.approx(10, abs=1)
+
+
+def test_every_state_has_one_handler_in_the_dispatch():
+    from firmware_py.daemon.daemon import HANDLERS
+
+    assert set(HANDLERS) == set(State)
+    assert all(callable(getattr(Daemon, name)) for name in HANDLERS.values())
+
+
+def test_a_handler_answers_with_the_next_state_and_makes_no_transition(tmp_path):
+    d, clock, cam, _pan, _joints, rec = make(tmp_path)
+    run_for(d, clock, 2.0)
+    assert d.sm.state == State.FOLLOW
+    cam.blind = True
+    clock.advance(d.cfg.localization.fix_stop_after_s + 0.1)
+    n_events = len(rec.events)
+    go = d._follow(clock.now())
+    assert go.state == State.ACQUIRE and "no marker fix" in go.reason
+    assert d.sm.state == State.FOLLOW and len(rec.events) == n_events  # only the tick makes it
+    d.tick()
+    assert d.sm.state == State.ACQUIRE and states(rec)[-1] == ("follow", "acquire")
+
+
+def test_the_goal_check_only_asks(tmp_path):
+    d, clock, _cam, _pan, _joints, _rec = make(tmp_path)
+    run_for(d, clock, 2.0)
+    here = d.head_xy(clock.now())
+    before = d.follower.path_state
+    assert d.follower.goal_reached(here) is False and d.follower.goal_reached(here) is False
+    assert d.follower.path_state is before  # asking twice changed nothing
+    assert d.follower.advance(here) is d.follower.path_state is not before

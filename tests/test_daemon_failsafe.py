@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import structlog
+import structlog.testing
 
 from firmware_py import cli
 from firmware_py.controllers.gait_only import PlainGait
@@ -117,3 +118,28 @@ def test_a_safe_pose_path_that_raises_still_centres_the_pan_and_stops(tmp_path):
     assert d.sm.state == State.SAFE and d.exit_code == 1 and d.summary()["faults"] == {"internal": 1}
     assert len(joints.sent) == 150 and pan.goals[-1] == 0.0  # the joints could not be told; the pan could
     assert d.sm.history[-2].reason.startswith("internal: joint_send: TypeError")
+
+
+class BreakingRecorder(MemoryRecorder):
+    """Records until `broken`; from then on every transition fails to record, SAFE's too."""
+
+    broken = False
+
+    def event(self, msg):
+        if self.broken:
+            raise RuntimeError("the recorder is broken (injected)")
+        super().event(msg)
+
+
+def test_a_stop_whose_transition_cannot_be_recorded_still_gets_the_safe_pose_out(tmp_path):
+    rec = BreakingRecorder()
+    d, clock, pan, joints = make(tmp_path, rec)
+    run_for(d, clock, 3.0)
+    assert d.sm.state == State.FOLLOW and not np.allclose(joints.sent[-1], 0.0)
+    rec.broken = True
+    d.request_stop("signal SIGTERM")
+    with structlog.testing.capture_logs() as logs:
+        d.tick()
+    assert d.sm.state == State.SAFE and np.all(joints.sent[-1] == 0.0) and pan.goals[-1] == 0.0
+    (bug,) = [e for e in logs if e["event"] == "internal_fault"]  # the broken recorder is in the log
+    assert "the recorder is broken" in bug["traceback"]

@@ -1,9 +1,12 @@
-"""The control loop, as a state machine read top to bottom: the tick (sense → the handler of the current state
-→ actuate → record), then one small handler per state (states.py has the diagram).
+"""The control loop, a state machine read top to bottom: the tick, the one dispatch to the current state's
+handler, the handlers in the order a run meets them, then what they use. docs/loop.md has the diagram.
 
 Each tick: newest frame → markers → head pose → the state's handler (pan command, controller every policy
-period, gait angles for this instant) → joint bus and pan axis → telemetry. The device link rules (retries,
-heartbeat, reconnects, the frozen-frame check) live beside the devices, in firmware_py.devices.supervision and
+period, gait angles for this instant) → joint bus and pan axis → telemetry. A handler returns the next state
+(a Go, with its reason) or None to stay; helpers answer questions and return a Go at most, never make one:
+transitions happen only in `_go`. FOLLOW, GOAL, FAULT and SAFE act on the tick they are entered (states.py
+ACT_ON_ENTRY), so a fault reaches the safe pose on its own tick. The device link rules (retries, heartbeat,
+reconnects, the frozen-frame check) live beside the devices, in firmware_py.devices.supervision and
 firmware_py.devices.frame_screen; they report through self.report. Nothing here reads the wall clock: time
 comes from the injected clock, compute time from the injected perf counter (for the deadline statistics only).
 """
@@ -18,18 +21,33 @@ import numpy as np
 from firmware_py.config import Config
 from firmware_py.controllers.base import Controller, ControllerFault
 from firmware_py.daemon.fault_report import FaultReport
+from firmware_py.daemon.fix_rules import FixAge, FixRules
 from firmware_py.daemon.follow import PathFollower
 from firmware_py.daemon.head_track import HeadEstimate, PanHistory, body_bend_rad
 from firmware_py.daemon.links import Devices, supervise
+from firmware_py.daemon.seams import Clock, EventLog, Localizer, Notifier, TelemetrySink
 from firmware_py.daemon.stages import Stage
 from firmware_py.daemon.startup import ready_process, self_check
-from firmware_py.daemon.states import TERMINAL, State, StateMachine
-from firmware_py.daemon.summary import daemon_summary
+from firmware_py.daemon.states import ACT_ON_ENTRY, TERMINAL, Go, State, StateMachine, Transition
+from firmware_py.daemon.summary import daemon_summary, tick_record
 from firmware_py.daemon.timing import OverrunWatch, TickPacer, TickTimes
 from firmware_py.devices.base import DeviceError
-from firmware_py.telemetry.tick_record import HeadFix, tick_message
+from firmware_py.localization.estimator import HeadPose
+from firmware_py.paths import PathState
 
-__all__ = ["Daemon", "Devices", "TickRecord", "body_bend_rad"]
+__all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord", "body_bend_rad"]
+
+# The one dispatch: each state's handler, a Daemon method below in this order. Each returns the next state (a Go,
+# with its reason) or None to stay; FOLLOW, GOAL, FAULT and SAFE also run on the tick they are entered.
+HANDLERS: dict[State, str] = {
+    State.STARTUP: "_startup",  # straighten the body (the servos have no feedback: give them time)
+    State.ACQUIRE: "_acquire",  # joints straight, the pan sweeps until a marker gives a fix
+    State.FOLLOW: "_follow",  # the controller every policy period, the gait every tick, the pan on the board
+    State.RECOVER: "_recover",  # joint bus lost: reconnect with backoff, then STARTUP
+    State.GOAL: "_goal",  # target reached: joints straight (terminal)
+    State.FAULT: "_fault",  # a fault: counted, then SAFE on the same tick
+    State.SAFE: "_safe",  # the safe pose, straight to the drivers (terminal)
+}
 
 
 @dataclass
@@ -39,12 +57,13 @@ class TickRecord:
     frames: int = 0
     fixes: int = 0
     policy_steps: int = 0
-    faults: dict = field(default_factory=dict)  # faults that stopped the robot, by kind
+    faults: dict[str, int] = field(default_factory=dict)  # faults that stopped the robot, by kind
 
 
 class Daemon:
-    def __init__(self, cfg: Config, devices: Devices, controller: Controller, localizer, clock,
-                 recorder, log, notifier=None, perf_counter=time.perf_counter):
+    def __init__(self, cfg: Config, devices: Devices, controller: Controller, localizer: Localizer, clock: Clock,
+                 recorder: TelemetrySink, log: EventLog, notifier: Notifier | None = None,
+                 perf_counter: Callable[[], float] = time.perf_counter):
         self.cfg, self.dev, self.controller, self.loc = cfg, devices, controller, localizer
         self.clock, self.rec, self.log, self.notifier, self.perf = clock, recorder, log, notifier, perf_counter
         self.gait = cfg.gait
@@ -57,72 +76,63 @@ class Daemon:
         self.report = FaultReport(recorder, log, lambda: (self.tick_index, self.sm.state.value))
         self.links = supervise(cfg, devices, self.report)
         self.overrun = OverrunWatch(cfg.recovery.overrun_fault_after_s)
-        self.head = HeadEstimate()
-        self.pan_history = PanHistory()
-        self.joint_cmd = np.zeros(self.gait.n_joints)
-        self.pan_cmd_rad = 0.0
+        self.head, self.pan_history = HeadEstimate(), PanHistory()
+        self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
         self.pan_meas_rad: float | None = None
-        self.fix_stale = False  # the gait is slowed for an ageing fix (reported once per episode)
+        self.fix_rules = FixRules(cfg.localization, self.report)
         self.stop_requested: str | None = None
+        self.fault_kind = ""  # of the fault FAULT is handling
         self.frame_id: int | None = None
         self.new_fix = self.policy_step_ran = False  # on this tick, for /tick
         self.exit_code = 0
         self.stage = Stage.STARTUP  # where the loop is: an unexpected exception reports it
 
-    @property
-    def fix(self):
-        """The newest head pose from a marker (None before the first)."""
-        return self.head.fix
-
-    @property
-    def path_state(self):
-        """Where the head is along the path at the last policy step (None before the first)."""
-        return self.follower.path_state
-
     # ------------------------------------------------------------------------------------------ lifecycle
     def open(self) -> None:
         """Connect every device and self-check; STARTUP then straightens the body in the loop."""
         self.sm.since_s = self.clock.now()
-        self.stage = Stage.STARTUP
         self_check(self.dev, self.log)
         ready_process(self.cfg, self.log)
         if self.notifier:
             self.notifier.ready()
             self.notifier.status(f"state={self.sm.state.value}")
 
-    def request_stop(self, reason: str) -> None:
-        """Called from a signal handler: the loop goes to SAFE at its next tick."""
-        self.stop_requested = reason
-
-    @property
-    def finished(self) -> bool:
-        return self.sm.state in TERMINAL
-
     def run(self, max_duration_s: float | None = None) -> int:
         """Real-time mode: tick at the configured rate until a terminal state, a stop request or the limit."""
         t_start = self.clock.now()
-        self.pacer = TickPacer(self.tick_period_s, self.clock.now, self.clock.sleep_until,
-                               spin_s=self.cfg.rates.tick_spin_ms * 1e-3)
-        self.pacer.start()
+        pacer = TickPacer(self.tick_period_s, self.clock.now, self.clock.sleep_until,
+                          spin_s=self.cfg.rates.tick_spin_ms * 1e-3)
+        pacer.start()
         while not self.finished:
             if max_duration_s is not None and self.clock.now() - t_start >= max_duration_s:
                 self.go_safe("run duration reached", code=0)
                 break
             self.tick()
             self.stage = Stage.RUN
-            self.pacer.wait()
+            pacer.wait()
         return self.exit_code
 
+    def request_stop(self, reason: str) -> None:
+        """Called from a signal handler: the loop goes to SAFE at its next tick."""
+        self.stop_requested = reason
+
+    def go_safe(self, reason: str, code: int) -> None:
+        """Stop from outside the loop (the run's time limit, the harness's, a start-up failure)."""
+        self._go(self.clock.now(), Go.to_safe(reason, code))
+
     def fail(self, exc: BaseException) -> int:
-        """An exception outside the tick (start-up, the loop's pacing, the CLI around it): handled as in a tick
-        (a fault of its kind, or an `internal` one), so the robot is left in the safe pose. The exit code."""
+        """An exception outside the tick (start-up, the loop's pacing, the CLI around it): handled as in a tick,
+        so the robot is left in the safe pose. Returns the exit code."""
         self._stop_on_exception(self.clock.now(), exc)
         return self.exit_code
 
+    @property
+    def finished(self) -> bool:
+        return self.sm.state in TERMINAL
+
     # --------------------------------------------------------------------------------------------- the tick
     def tick(self) -> State:
-        t = self.clock.now()
-        p0 = self.perf()
+        t, p0 = self.clock.now(), self.perf()
         self.tick_index += 1
         self.new_fix = self.policy_step_ran = False
         self._guarded(t, lambda: self._step(t))
@@ -130,66 +140,106 @@ class Daemon:
         miss = compute_s > self.tick_period_s
         self.stats.compute.add(compute_s * 1e3)
         self.stats.deadline_misses += miss
-        self._check_overrun(t, miss, compute_s)
+        self._guarded(t, lambda: self._go(t, self._overrun(t, miss, compute_s)))
         self._guarded(t, lambda: self._record(t, compute_s, miss))
         return self.sm.state
 
-    def _guarded(self, t: float, work: Callable[[], None]) -> None:
-        """The last line of defence. A device error and a bad controller output are faults of their kind; any
-        other exception is a bug: an `internal` fault, its stage and traceback in the event log. Either way
-        the robot goes to the safe pose on this tick; if that path itself raises, _last_resort still does."""
-        try:
-            work()
-        except Exception as exc:  # noqa: BLE001 - this is the one place that catches everything
-            self._stop_on_exception(t, exc)
-
-    def _stop_on_exception(self, t: float, exc: BaseException) -> None:
-        try:
-            self._on_exception(t, exc)
-        except Exception as fault_exc:  # noqa: BLE001 - the fault path failed: stop with nothing fancy
-            self._last_resort(t, exc, fault_exc)
-
-    def _on_exception(self, t: float, exc: BaseException) -> None:
-        if isinstance(exc, DeviceError):
-            self._fault(t, "device", f"{type(exc).__name__}: {exc}")
-        elif isinstance(exc, ControllerFault):
-            self.report.count("controller_output")
-            self._fault(t, "controller", str(exc))
-        else:
-            self._fault(t, "internal", self.report.internal(t, self.stage.value, exc))
-
-    def _last_resort(self, t: float, exc: BaseException, fault_exc: Exception) -> None:
-        """The fault path raised too (a broken recorder, say): the safe pose straight to the devices and
-        SAFE, without the bookkeeping that just failed. The process then closes the ports and exits 1."""
-        if self.sm.state is not State.FAULT:  # in FAULT the fault was counted before the path broke
-            self.stats.faults["internal"] = self.stats.faults.get("internal", 0) + 1
-        self.exit_code = 1
-        self._hold_safe_pose()
-        self._send_safe_pose()
-        self.sm.halt(t, f"internal: {type(exc).__name__}: {exc}; then in the fault path "
-                        f"{type(fault_exc).__name__}: {fault_exc}")
-
     def _step(self, t: float) -> None:
         if self.stop_requested:
-            self.go_safe(self.stop_requested, code=0)
+            self._go(t, Go.to_safe(self.stop_requested, 0))
             return
         self._sense(t)
-        HANDLERS.get(self.sm.state, Daemon._hold_safe_pose)(self, t)
-        if self.sm.state == State.SAFE:
-            return  # go_safe has sent the safe pose
-        self._actuate(t)
+        self._go(t, self._dispatch(t))
+        if self.sm.state is not State.SAFE:  # SAFE sent its pose to the drivers itself
+            self._go(t, self._actuate(t))
 
+    def _dispatch(self, t: float) -> Go | None:
+        """The current state's handler (HANDLERS), which returns the next state or None to stay."""
+        self.stage = Stage.STATE
+        return getattr(self, HANDLERS[self.sm.state])(t)
+
+    def _go(self, t: float, go: Go | None) -> None:
+        """The only place transitions happen. A state that acts on entry runs its handler at once (and that
+        even when recording the transition raised: the safe pose must not wait for the recorder)."""
+        while go is not None and self.sm.state not in TERMINAL:
+            self.fault_kind = go.fault or self.fault_kind
+            self.exit_code = self.exit_code if go.exit_code is None else go.exit_code
+            entering = go.state
+            try:
+                self.sm.go(entering, t, go.reason)  # logs and records it
+            finally:
+                go = self._dispatch(t) if self.sm.state is entering and entering in ACT_ON_ENTRY else None
+
+    # ------------------------------------------------------------------------------- one handler per state
+    def _startup(self, t: float) -> Go | None:
+        # Hobby servos have no position feedback: command straight and give them time to get there slowly.
+        self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
+        if self.follower.started:  # straightening after a reconnect: keep the camera on the marker meanwhile
+            self._point_pan_at_marker(t)
+        if self.sm.time_in_state(t) < self.cfg.startup.straighten_time_s:
+            return None
+        return Go(State.ACQUIRE, "body straight again" if self.follower.started else "self-check passed, body straight")
+
+    def _acquire(self, t: float) -> Go | None:
+        self.joint_cmd = np.zeros(self.gait.n_joints)
+        if self.fix is not None and self.head.age_s(t) <= self.cfg.localization.fix_slow_after_s:
+            self.follower.start(t, self.tick_index, np.array([self.fix.x_m, self.fix.y_m]), self.controller)
+            return Go(State.FOLLOW, f"marker {self.fix.marker_id} in view")  # its first policy step: this tick
+        if self.sm.time_in_state(t) > self.cfg.startup.acquire_timeout_s:
+            return Go.to_safe(f"no marker found within {self.cfg.startup.acquire_timeout_s} s", 3)
+        self.stage = Stage.PAN_AIM
+        self.pan_cmd_rad = self.loc.sweep_pan(self.sm.time_in_state(t), self.cfg.pan.limit_rad,
+                                              self.cfg.pan.acquire_sweep_rad_s)
+        return None
+
+    def _follow(self, t: float) -> Go | None:
+        age_s = self.head.age_s(t)
+        if self.fix_rules.judge(t, age_s) is FixAge.LOST:
+            self.joint_cmd = np.zeros(self.gait.n_joints)
+            return Go(State.ACQUIRE, f"no marker fix for {age_s:.2f} s: stopped, searching")
+        if self.follower.policy_due(self.tick_index):
+            reached = self._policy_step(t)
+            if reached is not None:
+                return reached
+        self.stage = Stage.GAIT
+        self.joint_cmd = self.follower.joint_command(t, self.fix_rules.amplitude_scale(age_s))
+        self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
+        return None
+
+    def _recover(self, t: float) -> Go | None:
+        """Joint bus lost: retry with backoff (reopen the port after a disconnect); once it answers, the body
+        is straightened (STARTUP) before the gait starts again from ACQUIRE."""
+        self.joint_cmd = np.zeros(self.gait.n_joints)  # what goes out first when the link is back
+        self._point_pan_at_marker(t)
+        given_up = self._joints_given_up(t)
+        if given_up is not None:
+            return given_up
+        outage_s = self.links.joints.reconnect(t, self.joint_cmd)
+        if outage_s is None:
+            return self._joints_given_up(t)
+        return Go(State.STARTUP, f"joint bus back after {outage_s:.2f} s: straightening before moving on")
+
+    def _goal(self, t: float) -> None:
+        """Target reached: the gait stops, the joints go straight; the pan keeps its last aim. Terminal."""
+        self.joint_cmd = np.zeros(self.gait.n_joints)
+
+    def _fault(self, t: float) -> Go:
+        """A fault stopped the robot: count it, and SAFE (its safe pose) on this same tick."""
+        self.stats.faults[self.fault_kind] = self.stats.faults.get(self.fault_kind, 0) + 1
+        return Go.to_safe(f"after fault: {self.fault_kind}", 1)
+
+    def _safe(self, t: float) -> None:
+        """Gait stopped, joints straight, pan centred: sent on entry straight to the drivers. Terminal."""
+        self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
+        self.dev.send_safe_pose(self.gait.n_joints, self.cfg.pan.speed_rad_s, self.log)
+
+    # ----------------------------------------------------------------------- what the handlers work with
     def _sense(self, t: float) -> None:
         """The newest frame (never waiting: the loop owns the time), the pan angle, and a fix if one came."""
         self.stage = Stage.FRAME_READ
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
         self.stage = Stage.PAN_READ
-        pan_now = self.links.pan.read_angle(t)
-        if pan_now is not None:
-            self.pan_meas_rad = pan_now
-        elif self.pan_meas_rad is None:  # no reading yet: the pan holds the goal last sent
-            self.pan_meas_rad = self.pan_cmd_rad
-        self.pan_history.add(t, self.pan_meas_rad)
+        self.pan_meas_rad = self.pan_history.add_reading(t, self.links.pan.read_angle(t), self.pan_cmd_rad)
         self.frame_id = frame.frame_id if frame is not None else None
         if frame is None:
             return
@@ -201,103 +251,18 @@ class Daemon:
             self.new_fix = True
             self.head.add_fix(fix, self.joint_cmd)
 
-    def _actuate(self, t: float) -> None:
-        """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal."""
-        self.stage = Stage.JOINT_SEND
-        if self.sm.state != State.RECOVER and not self.links.joints.send(t, self.joint_cmd):
-            self.sm.go(State.RECOVER, t, f"joint bus lost ({self.links.joints.health.last_error})")
-            if self._give_up_on_joints(t):
-                return
-        self.stage = Stage.PAN_SEND
-        self.links.pan.set_goal(t, self.pan_cmd_rad, self.cfg.pan.speed_rad_s)
-        reason = self.links.pan.give_up_reason(t)
-        if reason is not None:
-            self._fault(t, "device", reason)
-
-    # ------------------------------------------------------------------------------- one handler per state
-    def _startup(self, t: float) -> None:
-        # Hobby servos have no position feedback: command straight and give them time to get there slowly.
-        self._hold_safe_pose(t)
-        if self.follower.started:  # straightening after a reconnect: keep the camera on the marker meanwhile
-            self._point_pan_at_marker(t)
-        if self.sm.time_in_state(t) >= self.cfg.startup.straighten_time_s:
-            self.sm.go(State.ACQUIRE, t, "self-check passed, body straight" if not self.follower.started
-                       else "body straight again")
-
-    def _acquire(self, t: float) -> None:
-        self.joint_cmd = np.zeros(self.gait.n_joints)
-        if self.fix_age_s(t) <= self.cfg.localization.fix_slow_after_s:
-            self.follower.start(t, self.tick_index, np.array([self.fix.x_m, self.fix.y_m]), self.controller)
-            self.sm.go(State.FOLLOW, t, f"marker {self.fix.marker_id} in view")
-            self._follow(t)  # the first policy step happens on this tick
-            return
-        if self.sm.time_in_state(t) > self.cfg.startup.acquire_timeout_s:
-            self.go_safe(f"no marker found within {self.cfg.startup.acquire_timeout_s} s", code=3)
-            return
-        self.pan_cmd_rad = self.loc.sweep_pan(self.sm.time_in_state(t), self.cfg.pan.limit_rad,
-                                              self.cfg.pan.acquire_sweep_rad_s)
-
-    def _follow(self, t: float) -> None:
-        if not self._fix_fresh_enough(t):
-            return
-        if self.follower.policy_due(self.tick_index):
-            self._policy_step(t)
-            if self.sm.state != State.FOLLOW:
-                return
-        loc = self.cfg.localization
-        scale = 1.0 if self.fix_age_s(t) <= loc.fix_slow_after_s else loc.slow_amplitude_scale
-        self.stage = Stage.GAIT
-        self.joint_cmd = self.follower.joint_command(t, scale)
-        self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
-
-    def _recover(self, t: float) -> None:
-        """Joint bus lost: retry with backoff (reopen the port after a disconnect); once it answers, the body
-        is straightened (STARTUP) before the gait starts again from ACQUIRE."""
-        self.joint_cmd = np.zeros(self.gait.n_joints)  # what goes out first when the link is back
-        self._point_pan_at_marker(t)
-        if self._give_up_on_joints(t):
-            return
-        outage = self.links.joints.reconnect(t, self.joint_cmd)
-        if outage is not None:
-            self.sm.go(State.STARTUP, t, f"joint bus back after {outage:.2f} s: straightening before moving on")
-        else:
-            self._give_up_on_joints(t)
-
-    def _hold_safe_pose(self, t: float | None = None) -> None:
-        """GOAL, FAULT, SAFE (and STARTUP's straightening): joints straight, pan centred."""
-        self.joint_cmd = np.zeros(self.gait.n_joints)
-        self.pan_cmd_rad = 0.0
-
-    # ------------------------------------------------------------------------------------------ following
-    def _fix_fresh_enough(self, t: float) -> bool:
-        """The loss-of-fix rules: an ageing fix slows the gait; a lost one stops it and searches (ACQUIRE)."""
-        loc, age = self.cfg.localization, self.fix_age_s(t)
-        if age > loc.fix_stop_after_s:
-            self.joint_cmd = np.zeros(self.gait.n_joints)
-            self.report.count("fix_lost")
-            self.fix_stale = False
-            self.sm.go(State.ACQUIRE, t, f"no marker fix for {age:.2f} s: stopped, searching")
-            return False
-        if age > loc.fix_slow_after_s and not self.fix_stale:
-            self.fix_stale = True
-            self.report.count("fix_stale")
-            self.report.event(t, "fix_stale", f"no marker fix for {age:.2f} s: gait slowed to "
-                                              f"{loc.slow_amplitude_scale:.2f} amplitude", level="info")
-        elif age <= loc.fix_slow_after_s:
-            self.fix_stale = False
-        return True
-
-    def _policy_step(self, t: float) -> None:
+    def _policy_step(self, t: float) -> Go | None:
+        """The path task moved on to the head; GOAL if the target is reached, else the controller's step."""
         self.stats.policy_steps += 1
         self.policy_step_ran = True  # the step's head command is φ¹ at a policy step, goal or not
-        if self.follower.goal_reached(self.head_xy(t)):
-            self.joint_cmd = np.zeros(self.gait.n_joints)
-            self.sm.go(State.GOAL, t, f"target reached (d_e = {self.path_state.d_e_m:.3f} m)")
-            self.exit_code = 0
-            return
+        here = self.head_xy(t)
+        ps = self.follower.advance(here)
+        if self.follower.goal_reached(here):
+            return Go(State.GOAL, f"target reached (d_e = {ps.d_e_m:.3f} m)", exit_code=0)
         head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
         self.stage = Stage.CONTROLLER
         self.follower.act(t, self.controller, head_yaw, self.joint_cmd)
+        return None
 
     def _point_pan_at_marker(self, t: float) -> None:
         self.stage = Stage.PAN_AIM
@@ -305,54 +270,77 @@ class Daemon:
             self.pan_cmd_rad = self.loc.pan_command(self.head.yaw_rad(self.joint_cmd), self.cfg.pan.limit_rad,
                                                     self.head_xy(t))
 
-    # ------------------------------------------------------------------------------------------- stopping
-    def go_safe(self, reason: str, code: int) -> None:
-        t = self.clock.now()
-        self._hold_safe_pose()
-        self.exit_code = code
-        self.sm.go(State.SAFE, t, reason)
-        self._send_safe_pose()
+    def _actuate(self, t: float) -> Go | None:
+        """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal;
+        RECOVER for a joint bus lost, FAULT for a device given up on."""
+        lost = None
+        self.stage = Stage.JOINT_SEND
+        if self.sm.state is not State.RECOVER and not self.links.joints.send(t, self.joint_cmd):
+            lost = self._joints_given_up(t) or Go(State.RECOVER, f"joint bus lost ({self.links.joints.health.last_error})")
+            if lost.state is State.FAULT:
+                return lost
+        self.stage = Stage.PAN_SEND
+        self.links.pan.set_goal(t, self.pan_cmd_rad, self.cfg.pan.speed_rad_s)
+        reason = self.links.pan.give_up_reason(t)
+        return Go.to_fault("device", reason) if reason is not None else lost
 
-    def _send_safe_pose(self) -> None:
-        """Straight to the drivers (not through the supervisors' backoff), each device on its own: the one
-        that failed may be the one we need, and a bug in one driver must not keep the other's pose back."""
-        for device, send in (("joints", lambda: self.dev.joints.send_angles(np.zeros(self.gait.n_joints))),
-                             ("pan", lambda: self.dev.pan.set_goal(0.0, self.cfg.pan.speed_rad_s))):
-            try:
-                send()
-            except Exception as exc:  # noqa: BLE001 - log and carry on: the other device, then the exit
-                self.log.error("safe_pose_not_sent", device=device, error=f"{type(exc).__name__}: {exc}")
-
-    def _fault(self, t: float, kind: str, reason: str) -> None:
-        if self.sm.state in TERMINAL:
-            return
-        self.stats.faults[kind] = self.stats.faults.get(kind, 0) + 1
-        self.sm.go(State.FAULT, t, f"{kind}: {reason}")
-        self.go_safe(f"after fault: {kind}", code=1)
-
-    def _give_up_on_joints(self, t: float) -> bool:
+    def _joints_given_up(self, t: float) -> Go | None:
         reason = self.links.joints.give_up_reason(t)
-        if reason is not None:
-            self._fault(t, "device", reason)
-        return reason is not None
+        return None if reason is None else Go.to_fault("device", reason)
 
-    def _check_overrun(self, t: float, miss: bool, compute_s: float) -> None:
+    def _overrun(self, t: float, miss: bool, compute_s: float) -> Go | None:
         if miss:
             self.report.count("deadline_miss")
-        late_s = self.overrun.late_for_s(t, miss)
-        if late_s is not None and not self.finished:
-            self._fault(t, "overrun", f"every tick over its {self.tick_period_s * 1e3:.0f} ms period for "
-                                      f"{late_s:.2f} s (last {compute_s * 1e3:.1f} ms)")
+        reason = self.overrun.fault_reason(t, miss, compute_s, self.tick_period_s)
+        return None if reason is None else Go.to_fault("overrun", reason)
+
+    # -------------------------------------------------------------------------- the last line of defence
+    def _guarded(self, t: float, work: Callable[[], None]) -> None:
+        """A device error and a bad controller output are faults of their kind; any other exception is a bug:
+        an `internal` fault, its stage and traceback in the event log. Either way the robot goes to the safe
+        pose on this tick; if that path itself raises, _last_resort still does."""
+        try:
+            work()
+        except Exception as exc:  # noqa: BLE001 - this is the one place that catches everything
+            self._stop_on_exception(t, exc)
+
+    def _stop_on_exception(self, t: float, exc: BaseException) -> None:
+        try:
+            if isinstance(exc, DeviceError):
+                self._go(t, Go.to_fault("device", f"{type(exc).__name__}: {exc}"))
+            elif isinstance(exc, ControllerFault):
+                self.report.count("controller_output")
+                self._go(t, Go.to_fault("controller", str(exc)))
+            else:
+                self._go(t, Go.to_fault("internal", self.report.internal(t, self.stage.value, exc)))
+        except Exception as fault_exc:  # noqa: BLE001 - the fault path failed: stop with nothing fancy
+            self._last_resort(t, exc, fault_exc)
+
+    def _last_resort(self, t: float, exc: BaseException, fault_exc: Exception) -> None:
+        """The fault path raised too (a broken recorder, say): the safe pose straight to the drivers and SAFE,
+        without the bookkeeping that just failed. The process then closes the ports and exits 1."""
+        self.stats.faults.setdefault("internal", 1)  # (FAULT may have counted it before the path broke)
+        self.exit_code = 1
+        self._safe(t)
+        self.sm.halt(t, f"internal: {type(exc).__name__}: {exc}; then in the fault path "
+                        f"{type(fault_exc).__name__}: {fault_exc}")
 
     # -------------------------------------------------------------------------------------------- records
+    @property
+    def fix(self) -> HeadPose | None:
+        """The newest head pose from a marker (None before the first)."""
+        return self.head.fix
+
+    @property
+    def path_state(self) -> PathState | None:
+        """Where the head is along the path at the last policy step (None before the first)."""
+        return self.follower.path_state
+
     def head_xy(self, t: float) -> np.ndarray | None:
         """The daemon's best estimate of the head position at time t (None before the first fix)."""
         return self.head.xy(t)
 
-    def fix_age_s(self, t: float) -> float:
-        return self.head.age_s(t)
-
-    def _on_transition(self, tr) -> None:
+    def _on_transition(self, tr: Transition) -> None:
         self.rec.event({"t_s": tr.t_s, "tick": self.tick_index, "event": "state_transition",
                         "from_state": tr.old.value, "to_state": tr.new.value, "reason": tr.reason})
         if self.notifier:
@@ -360,23 +348,9 @@ class Daemon:
 
     def _record(self, t: float, compute_s: float, miss: bool) -> None:
         self.stage = Stage.TELEMETRY
-        fix, ps = self.fix, self.path_state
-        self.rec.tick(tick_message(
-            t_s=t, tick=self.tick_index, state=self.sm.state.value, frame_id=self.frame_id,
-            detection_ids=self.loc.last_detection_ids(),
-            fix=None if fix is None else HeadFix(fix.marker_id, fix.stamp_s, fix.yaw_rad),
-            head_xy_m=self.head_xy(t), pan_cmd_rad=self.pan_cmd_rad, pan_meas_rad=self.pan_meas_rad,
-            controller_kind=self.controller.name, d_p_m=None if ps is None else ps.d_p_m,
-            d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=self.follower.output.gait_offset_rad,
-            joint_cmd_rad=self.joint_cmd.tolist(), compute_s=compute_s, period_s=self.tick_period_s,
-            deadline_miss=miss, policy_step=self.policy_step_ran, new_fix=self.new_fix))
-        if self.notifier and not miss and self.sm.state not in (State.FAULT,):
+        self.rec.tick(tick_record(self, t, compute_s, miss))
+        if self.notifier and not miss:
             self.notifier.maybe_watchdog(t)  # only a healthy loop keeps systemd's watchdog fed
 
     def summary(self) -> dict:
         return daemon_summary(self)
-
-
-# The handler of each state; any other state (GOAL, FAULT, SAFE) holds the safe pose.
-HANDLERS = {State.STARTUP: Daemon._startup, State.ACQUIRE: Daemon._acquire, State.FOLLOW: Daemon._follow,
-            State.RECOVER: Daemon._recover}

@@ -33,10 +33,15 @@ class PathFollower:
         """Every policy period, counted from the first FOLLOW tick."""
         return (tick - self.tick0) % self.ticks_per_policy == 0
 
-    def goal_reached(self, head_xy_m: np.ndarray) -> bool:
-        """Advance the path task to the head's position; True once the target point is reached."""
+    def advance(self, head_xy_m: np.ndarray) -> PathState:
+        """Move the path task on to the head's position (the policy step's path state)."""
         self.path_state = self.tracker.update(head_xy_m)
-        return self.tracker.reached(head_xy_m, self.path_state, self.cfg.task.goal_tolerance_m)
+        return self.path_state
+
+    def goal_reached(self, head_xy_m: np.ndarray) -> bool:
+        """Is the target point reached, by the path state of the last `advance`? Only asks."""
+        return self.path_state is not None and self.tracker.reached(head_xy_m, self.path_state,
+                                                                    self.cfg.task.goal_tolerance_m)
 
     def act(self, t_s: float, controller: Controller, head_yaw_rad: float, joint_cmd_rad: np.ndarray) -> None:
         """One policy step: the observation of the path state, the controller's output (checked finite)."""

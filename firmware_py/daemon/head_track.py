@@ -73,6 +73,16 @@ class PanHistory:
         while self._t[-1] - self._t[0] > self.span_s:
             del self._t[0], self._a[0]
 
+    def add_reading(self, t_s: float, reading_rad: float | None, goal_rad: float) -> float:
+        """Add this tick's reading and return the angle taken for it: the reading; without one (the pan
+        link retrying) the last reading; before any, the goal last sent (the servo holds it)."""
+        if reading_rad is not None:
+            angle = reading_rad
+        else:
+            angle = self._a[-1] if self._a else goal_rad
+        self.add(t_s, angle)
+        return angle
+
     def at(self, t_s: float) -> float | None:
         """The angle at t_s (interpolated; the nearest end outside the span); None before any reading."""
         if not self._t:

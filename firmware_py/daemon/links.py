@@ -3,6 +3,9 @@ config's recovery section."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 from firmware_py.config import Config
 from firmware_py.devices.base import Camera, JointBus, PanAxis
@@ -20,6 +23,17 @@ class Devices:
         self.camera.open()
         self.pan.open()
         self.joints.open()
+
+    def send_safe_pose(self, n_joints: int, pan_speed_rad_s: float, log: Any) -> None:
+        """Joints straight, pan centred: straight to the drivers (not through the supervisors' backoff), each
+        device on its own: the one that failed may be the one we need, and a bug in one driver must not keep
+        the other's pose back."""
+        for device, send in (("joints", lambda: self.joints.send_angles(np.zeros(n_joints))),
+                             ("pan", lambda: self.pan.set_goal(0.0, pan_speed_rad_s))):
+            try:
+                send()
+            except Exception as exc:  # noqa: BLE001 - log and carry on: the other device, then the exit
+                log.error("safe_pose_not_sent", device=device, error=f"{type(exc).__name__}: {exc}")
 
     def close_all(self) -> None:
         for dev in (self.camera, self.pan, self.joints):

@@ -1,13 +1,19 @@
-"""The daemon's states and the one place where transitions happen (each logged with its reason).
+"""The daemon's states, the answer a state's handler gives (Go: the next state and why, or None to stay), and
+the machine that makes the transitions (each logged with its reason). docs/loop.md has the whole loop.
 
-    STARTUP ──self-check ok, body straight──▶ ACQUIRE ──marker fix──▶ FOLLOW ──d_e ≤ tolerance──▶ GOAL
-       ▲                                       ▲   │                    │
-       │                                       │   └─acquire timeout─┐  └─no fix for fix_stop_after_s─▶ ACQUIRE
+    STARTUP ──self-check ok, body straight──▶ ACQUIRE ──marker fix──▶ FOLLOW ──target reached──▶ GOAL
+       ▲                                         │                    │
+       │                                         │                    └─no fix for fix_stop_after_s─▶ ACQUIRE
+       │                                         └─no marker within startup.acquire_timeout_s (exit 3)─▶ SAFE
        └──joint bus back── RECOVER ◀──joint bus lost (timeout, unplug) from STARTUP/ACQUIRE/FOLLOW
-                              └──not back within recovery.joint_bus_fault_after_s──▶ FAULT/SAFE
+                              └──not back within recovery.joint_bus_fault_after_s──▶ FAULT
     any state ──device fault past its limit, pan overheating/voltage, bad controller output, every tick late
-                for recovery.overrun_fault_after_s, SIGTERM──▶ FAULT/SAFE   (SAFE: gait stopped, joints
-                                                                              straight, pan centred)
+                for recovery.overrun_fault_after_s, any other exception (a bug: `internal`)──▶ FAULT ──▶ SAFE
+    any state ──SIGTERM/SIGINT, the run's time limit (exit 0)──▶ SAFE
+    SAFE: gait stopped, joints straight, pan centred (the safe pose, sent on the tick SAFE is entered); terminal.
+
+FOLLOW, GOAL, FAULT and SAFE act on the tick they are entered (ACT_ON_ENTRY): FOLLOW's first policy step, GOAL's
+straight joints, FAULT's hand-over to SAFE and SAFE's safe pose go out on that tick, not one later.
 Transient device errors (a pan timeout, a rejected joint frame) change no state: they are retried with
 backoff by the link supervisors (firmware_py/devices/supervision/) and reported as /fault fault_seen /
 device_fault / device_recovered.
@@ -15,7 +21,9 @@ device_fault / device_recovered.
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 
 # not StrEnum: it would change str(State.GOAL) and f"{State.GOAL}" from 'State.GOAL' to 'goal_reached'
@@ -29,7 +37,27 @@ class State(str, enum.Enum):  # noqa: UP042
     SAFE = "safe"
 
 
-TERMINAL = {State.GOAL, State.SAFE}
+TERMINAL = frozenset({State.GOAL, State.SAFE})
+ACT_ON_ENTRY = frozenset({State.FOLLOW, State.GOAL, State.FAULT, State.SAFE})
+
+
+@dataclass(frozen=True)
+class Go:
+    """A handler's answer: go to `state`, for `reason`. `exit_code`: the process's, for a stop; `fault`: the
+    kind of fault (device, controller, overrun, internal), for FAULT."""
+
+    state: State
+    reason: str
+    exit_code: int | None = None
+    fault: str | None = None
+
+    @staticmethod
+    def to_fault(kind: str, reason: str) -> Go:
+        return Go(State.FAULT, f"{kind}: {reason}", fault=kind)
+
+    @staticmethod
+    def to_safe(reason: str, exit_code: int) -> Go:
+        return Go(State.SAFE, reason, exit_code=exit_code)
 
 
 @dataclass
@@ -41,7 +69,7 @@ class Transition:
 
 
 class StateMachine:
-    def __init__(self, log, on_change=None):
+    def __init__(self, log: Any, on_change: Callable[[Transition], None] | None = None):
         self.state = State.STARTUP
         self.since_s = 0.0
         self.history: list[Transition] = []

@@ -1,5 +1,8 @@
-"""The daemon's run summary (its keys are read by the harness, `make sim` and the docs: keep them stable)."""
+"""The daemon's records: the run summary (its keys are read by the harness, `make sim` and the docs: keep them
+stable) and each tick's /tick message."""
 from __future__ import annotations
+
+from firmware_py.telemetry.tick_record import HeadFix, tick_message
 
 
 def daemon_summary(d) -> dict:
@@ -28,3 +31,17 @@ def daemon_summary(d) -> dict:
             for tr in d.sm.history
         ],
     }
+
+
+def tick_record(d, t_s: float, compute_s: float, deadline_miss: bool) -> dict:
+    """`d`: a Daemon, at the end of its tick at t_s."""
+    fix, ps = d.fix, d.path_state
+    return tick_message(
+        t_s=t_s, tick=d.tick_index, state=d.sm.state.value, frame_id=d.frame_id,
+        detection_ids=d.loc.last_detection_ids(),
+        fix=None if fix is None else HeadFix(fix.marker_id, fix.stamp_s, fix.yaw_rad),
+        head_xy_m=d.head_xy(t_s), pan_cmd_rad=d.pan_cmd_rad, pan_meas_rad=d.pan_meas_rad,
+        controller_kind=d.controller.name, d_p_m=None if ps is None else ps.d_p_m,
+        d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=d.follower.output.gait_offset_rad,
+        joint_cmd_rad=d.joint_cmd.tolist(), compute_s=compute_s, period_s=d.tick_period_s,
+        deadline_miss=deadline_miss, policy_step=d.policy_step_ran, new_fix=d.new_fix)

@@ -77,6 +77,13 @@ class OverrunWatch:
         self.fault_after_s = fault_after_s
         self._late_since_s: float | None = None
 
+    def fault_reason(self, t_s: float, deadline_missed: bool, compute_s: float, period_s: float) -> str | None:
+        """Why the loop must stop, once every tick has been late for fault_after_s; else None."""
+        late_s = self.late_for_s(t_s, deadline_missed)
+        if late_s is None:
+            return None
+        return f"every tick over its {period_s * 1e3:.0f} ms period for {late_s:.2f} s (last {compute_s * 1e3:.1f} ms)"
+
     def late_for_s(self, t_s: float, deadline_missed: bool) -> float | None:
         """How long every tick has been late, when that has lasted fault_after_s; else None."""
         if not deadline_missed:

@@ -1,0 +1,67 @@
+"""What the daemon needs of its collaborators, as Protocols: the robot, the harness and the tests each pass their
+own (MonotonicClock or SimClock; the run directory's Recorder or a MemoryRecorder; structlog's logger; the
+sd_notify Notifier or none), and a type checker holds each of them to the same seam."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from firmware_py.devices.base import Frame
+    from firmware_py.localization.estimator import HeadPose
+
+
+class Clock(Protocol):
+    """The injected monotonic clock: the loop reads time only here (firmware_py/daemon/clock.py)."""
+
+    def now(self) -> float: ...
+
+    def sleep_until(self, t_s: float) -> None: ...
+
+
+class TelemetrySink(Protocol):
+    """Where the daemon's records go (firmware_py/daemon/recorder.py): /tick, /event, /fault."""
+
+    def tick(self, msg: dict) -> None: ...
+
+    def event(self, msg: dict) -> None: ...
+
+    def fault(self, msg: dict) -> None: ...
+
+    @property
+    def degraded(self) -> bool: ...
+
+
+class EventLog(Protocol):
+    """The structlog logger: one JSON line per call (journal, events.jsonl)."""
+
+    def info(self, event: str, **fields: Any) -> Any: ...
+
+    def warning(self, event: str, **fields: Any) -> Any: ...
+
+    def error(self, event: str, **fields: Any) -> Any: ...
+
+
+class Notifier(Protocol):
+    """systemd's sd_notify (firmware_py/sdnotify.py); absent off systemd."""
+
+    def ready(self, status: str | None = None) -> bool: ...
+
+    def status(self, text: str) -> bool: ...
+
+    def maybe_watchdog(self, now_s: float) -> bool: ...
+
+    def stopping(self, status: str | None = None) -> bool: ...
+
+
+class Localizer(Protocol):
+    """Frames in, head poses out (firmware_py/localization/localizer.py), and the pan commands."""
+
+    def update(self, frame: Frame, pan_angle_at_capture_rad: float) -> HeadPose | None: ...
+
+    def last_detection_ids(self) -> list[int]: ...
+
+    def pan_command(self, head_yaw_rad: float, limit_rad: float, head_xy_m: Any = None) -> float: ...
+
+    def sweep_pan(self, elapsed_s: float, limit_rad: float, sweep_rad_s: float) -> float: ...
+
+    def close(self) -> None: ...
