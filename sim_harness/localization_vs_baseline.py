@@ -1,7 +1,8 @@
 """Localisation per frame, ours against pupil-apriltags on the full frame, on frames of a real harness run.
 
 Record: the unchanged daemon runs in the lock-step harness; every call it makes on its Localizer that
-changes the localiser's state (update with the frame, pan_command) is logged in order.
+changes the localiser's state (update with the frame; command, sweep and centre on its pan owner, which decide
+the board the detector searches first) is logged in order.
 Replay: a fresh Localizer built from the same config gets the same calls in the same order, so it finds the
 same tags and poses as in the run; each frame is also handed to the baseline a user would write,
 pupil-apriltags' Detector with its defaults on the whole grey frame with estimate_tag_pose. The two are timed
@@ -34,7 +35,7 @@ from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 @dataclass
 class LocalizerCalls:
     """What the daemon asked of its localiser, in order: ("update", image, pan, stamp, prior) and
-    ("pan_command", head_yaw, limit, head_xy)."""
+    ("pan", method, args) for its pan owner (PanAim.command, .sweep, .centre)."""
 
     calls: list = field(default_factory=list)
     update_ms: list = field(default_factory=list)  # as timed inside the run (the loop's own view)
@@ -44,11 +45,35 @@ class LocalizerCalls:
         return sum(c[0] == "update" for c in self.calls)
 
 
+class _RecordingPan:
+    """Wraps the Localizer's pan owner; passes its commands through and logs them."""
+
+    def __init__(self, inner, log: LocalizerCalls):
+        self._inner, self._log = inner, log
+
+    def _logged(self, method: str, *args):
+        self._log.calls.append(("pan", method, copy.deepcopy(args)))
+        return getattr(self._inner, method)(*args)
+
+    def command(self, *args):
+        return self._logged("command", *args)
+
+    def sweep(self, *args):
+        return self._logged("sweep", *args)
+
+    def centre(self):
+        return self._logged("centre")
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
 class _Recording:
     """Wraps the daemon's Localizer; passes everything through and logs the state-changing calls."""
 
     def __init__(self, inner, log: LocalizerCalls):
         self._inner, self._log = inner, log
+        self.pan = _RecordingPan(inner.pan, log)
 
     def update(self, frame, pan_angle_at_capture_rad, head_yaw_prior=None):
         self._log.calls.append(("update", frame.image.copy(), float(pan_angle_at_capture_rad), float(frame.stamp_s),
@@ -57,11 +82,6 @@ class _Recording:
         out = self._inner.update(frame, pan_angle_at_capture_rad, head_yaw_prior)
         self._log.update_ms.append((time.perf_counter() - t0) * 1e3)
         return out
-
-    def pan_command(self, head_yaw_rad, limit_rad, head_xy_m=None):
-        xy = None if head_xy_m is None else np.array(head_xy_m, dtype=float)
-        self._log.calls.append(("pan_command", float(head_yaw_rad), float(limit_rad), xy))
-        return self._inner.pan_command(head_yaw_rad, limit_rad, head_xy_m)
 
     def __getattr__(self, name):
         return getattr(self._inner, name)
@@ -99,8 +119,8 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
     only_base = only_ours = both = full_scans = 0
     n = 0
     for call in log.calls:
-        if call[0] == "pan_command":
-            ours.pan_command(call[1], call[2], call[3])
+        if call[0] == "pan":
+            getattr(ours.pan, call[1])(*call[2])
             continue
         _, image, pan, stamp, prior = call
         frame = Frame(image=image, stamp_s=stamp, frame_id=n)

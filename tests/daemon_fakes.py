@@ -33,9 +33,9 @@ def write_scene_files(tmp_path, marker_xy=(1.2, 0.0), tag_size_m=0.16):
     return str(tmp_path / "markers.yaml"), str(tmp_path / "intr.yaml")
 
 
-def scene_config(tmp_path, **task):
+def scene_config(tmp_path, marker_xy=(1.2, 0.0), **task):
     cfg = load_config(HARNESS_YAML)
-    marker_map, intr = write_scene_files(tmp_path)
+    marker_map, intr = write_scene_files(tmp_path, marker_xy)
     loc = dataclasses.replace(cfg.localization, marker_map_file=marker_map, intrinsics_file=intr, roi_tracking=False)
     startup = dataclasses.replace(cfg.startup, straighten_time_s=0.2, acquire_timeout_s=1.0)
     return cfg.replace(localization=loc, startup=startup, task=dataclasses.replace(cfg.task, **task))

@@ -155,3 +155,25 @@ def test_the_goal_check_only_asks(tmp_path):
     assert d.follower.goal_reached(here) is False and d.follower.goal_reached(here) is False
     assert d.follower.path_state is before  # asking twice changed nothing
     assert d.follower.advance(here) is d.follower.path_state is not before
+
+
+def test_the_acquire_sweep_starts_where_the_pan_was_last_sent(tmp_path):
+    cfg = scene_config(tmp_path, marker_xy=(1.0, 0.8))  # to the left: the pan aims ~0.7 rad
+    clock, pan, joints = SimClock(), FakePan(), FakeJoints()
+    cam = SceneCamera(cfg, pan, clock.now)
+    d = Daemon(cfg, Devices(cam, pan, joints), PlainGait(0.0), build_localizer(cfg), clock, MemoryRecorder(),
+               structlog.get_logger("test"))
+    d.open()
+    run_for(d, clock, 2.0)
+    assert d.sm.state == State.FOLLOW
+    cam.blind = True
+    while d.sm.state == State.FOLLOW:
+        run_for(d, clock, d.tick_period_s)
+    assert d.sm.state == State.ACQUIRE
+    last_aim = pan.goals[-1]  # the goal sent on the tick the fix was given up (still aiming)
+    run_for(d, clock, 3 * d.tick_period_s)
+    sweep = pan.goals[-3:]
+    step = d.cfg.pan.acquire_sweep_rad_s * d.tick_period_s
+    assert abs(last_aim) > 0.4  # so a sweep from the centre would not pass for one from the pan
+    assert sweep[0] == pytest.approx(last_aim, abs=step + 1e-9)
+    assert np.all(np.abs(np.diff([last_aim, *sweep])) <= step + 1e-9)  # on from there at the sweep rate

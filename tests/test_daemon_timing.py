@@ -92,21 +92,26 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
             f = super().read_latest(timeout_s)
             return None if f is None else type(f)(image=f.image, stamp_s=f.stamp_s - 0.04, frame_id=f.frame_id)
 
+    class TurningPan:
+        def centre(self):
+            return 0.0
+
+        def sweep(self, elapsed_s, sweep_rad_s):
+            return 0.5 * clock.now()  # the pan turns at 0.5 rad/s
+
+        def command(self, *a):
+            return 0.0
+
     class SpyLocalizer:
         def __init__(self):
             self.pans = []
+            self.pan = TurningPan()
 
         def update(self, frame, pan_rad, head_yaw_prior=None):
             self.pans.append((frame.stamp_s, pan_rad))
 
         def last_detection_ids(self):
             return []
-
-        def sweep_pan(self, elapsed_s, limit_rad, sweep_rad_s):
-            return 0.5 * clock.now()  # the pan turns at 0.5 rad/s
-
-        def pan_command(self, *a):
-            return 0.0
 
         def close(self):
             pass

@@ -173,7 +173,7 @@ class Daemon:
     # ------------------------------------------------------------------------------- one handler per state
     def _startup(self, t: float) -> Go | None:
         # Hobby servos have no position feedback: command straight and give them time to get there slowly.
-        self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
+        self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), self.loc.pan.centre()
         if self.follower.started:  # straightening after a reconnect: keep the camera on the marker meanwhile
             self._point_pan_at_marker(t)
         if self.sm.time_in_state(t) < self.cfg.startup.straighten_time_s:
@@ -184,12 +184,11 @@ class Daemon:
         self.joint_cmd = np.zeros(self.gait.n_joints)
         if self.fix is not None and self.head.age_s(t) <= self.cfg.localization.fix_slow_after_s:
             self.follower.start(t, self.tick_index, np.array([self.fix.x_m, self.fix.y_m]), self.controller)
-            return Go(State.FOLLOW, f"marker {self.fix.marker_id} in view")  # its first policy step: this tick
+            return Go(State.FOLLOW, f"marker {self.loc.pan.followed_id} in view")  # its first policy step: now
         if self.sm.time_in_state(t) > self.cfg.startup.acquire_timeout_s:
             return Go.to_safe(f"no marker found within {self.cfg.startup.acquire_timeout_s} s", 3)
-        self.stage = Stage.PAN_AIM
-        self.pan_cmd_rad = self.loc.sweep_pan(self.sm.time_in_state(t), self.cfg.pan.limit_rad,
-                                              self.cfg.pan.acquire_sweep_rad_s)
+        self.stage = Stage.PAN_AIM  # the sweep, from where the pan was last sent
+        self.pan_cmd_rad = self.loc.pan.sweep(self.sm.time_in_state(t), self.cfg.pan.acquire_sweep_rad_s)
         return None
 
     def _follow(self, t: float) -> Go | None:
@@ -229,7 +228,8 @@ class Daemon:
         return Go.to_safe(f"after fault: {self.fault_kind}", 1)
 
     def _safe(self, t: float) -> None:
-        """Gait stopped, joints straight, pan centred: sent on entry straight to the drivers. Terminal."""
+        """Gait stopped, joints straight, pan centred: sent on entry straight to the drivers. Terminal. (0, not
+        the pan owner's centre(): this is also the last resort, which calls as little as it can.)"""
         self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
         self.dev.send_safe_pose(self.gait.n_joints, self.cfg.pan.speed_rad_s, self.log)
 
@@ -265,10 +265,11 @@ class Daemon:
         return None
 
     def _point_pan_at_marker(self, t: float) -> None:
+        """The pan's owner decides, from the head estimate now and what the camera last saw."""
         self.stage = Stage.PAN_AIM
         if self.fix is not None:
-            self.pan_cmd_rad = self.loc.pan_command(self.head.yaw_rad(self.joint_cmd), self.cfg.pan.limit_rad,
-                                                    self.head_xy(t))
+            self.pan_cmd_rad = self.loc.pan.command(t, self.head.yaw_rad(self.joint_cmd), self.head_xy(t),
+                                                    self.loc.last_detection_ids(), self.fix.marker_ids)
 
     def _actuate(self, t: float) -> Go | None:
         """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal;

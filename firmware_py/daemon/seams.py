@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 if TYPE_CHECKING:
     from firmware_py.devices.base import Frame
     from firmware_py.localization.estimator import HeadPose
+    from firmware_py.localization.pan_aim import PanAim
 
 
 class Clock(Protocol):
@@ -54,14 +55,13 @@ class Notifier(Protocol):
 
 
 class Localizer(Protocol):
-    """Frames in, head poses out (firmware_py/localization/localizer.py), and the pan commands."""
+    """Frames in, head poses out (firmware_py/localization/localizer.py), with the pan's one owner beside it
+    (`pan`: every pan command comes from it)."""
+
+    pan: PanAim
 
     def update(self, frame: Frame, pan_angle_at_capture_rad: float) -> HeadPose | None: ...
 
     def last_detection_ids(self) -> list[int]: ...
-
-    def pan_command(self, head_yaw_rad: float, limit_rad: float, head_xy_m: Any = None) -> float: ...
-
-    def sweep_pan(self, elapsed_s: float, limit_rad: float, sweep_rad_s: float) -> float: ...
 
     def close(self) -> None: ...

@@ -1,5 +1,5 @@
 """Stateful head-pose estimator: the level pose from all visible markers, eqs. 4–5, and the marker choice.
-(Where the pan looks, the hand-over between boards and the acquire sweep are pan_aim.py.)
+(Which board the pan follows, where it looks, the hand-over and the acquire sweep are pan_aim.py.)
 
 Pose: the camera's x, y, z and yaw ψ (and a small roll and pitch) are solved from every corner of every
 usable marker at once (level_pose.py: the camera is level, its height known), started from the largest
@@ -9,17 +9,13 @@ Then θ_head = ψ − θ_PT (eq. 4 with θ_ac = β_m − ψ) and the head point 
 in which a tag's RMS corner error exceeds `max_reproj_px` is refused; with three or more tags the pose is
 then solved leaving each tag out in turn, and the best of those that fit is kept (one wrong tag).
 
-Marker choice (the marker the pan axis follows; every usable marker feeds the pose), for aim "square"; with
-aim "marker" the pan keeps its board while it is in view and PanAim hands over between boards:
+The estimator reports, the pan's owner decides (pan_aim.py, PanAim.on_fix): a HeadPose lists the markers it
+was solved from, most prominent first (largest in the image, then the smaller |θ_ac|, then the smaller id), and
+is reported against the board the pan follows when the frame used it, else against the most prominent:
 1. Only detections whose id is in the marker map and whose decision margin is at least
    `min_decision_margin` are used; everything else is ignored. When `height_tolerance_m` is set, a
    solution whose camera height is further than that from the configured one is refused.
-2. The current marker is kept while it is used in the pose and the pan angle needed to face it squarely,
-   |wrap(θ_ac + θ_PT)|, is within `pan_limit_rad − switch_margin_deg`. Keeping it avoids the pan axis
-   jumping between markers, which would blur frames and disturb the heading estimate.
-3. Otherwise the estimator switches to the used marker within that pan range with the largest image area
-   (closest / most frontal), ties broken by the smaller |θ_ac|, then the smaller id; if none is within the
-   range, the largest of all is used anyway. θ_ac here comes from the solved ψ, not the single-tag pose.
+2. θ_ac (of the reported marker) comes from the solved ψ, not from the single tag's own pose.
 """
 from __future__ import annotations
 
@@ -34,19 +30,16 @@ from firmware_py.schema import spec
 
 from .detector import BITS_ACROSS, Detection, wholly_inside
 from .geometry import (
-    PAN_LIMIT_RAD,
     camera_in_tag_m,
     camera_position_world_m,
     camera_yaw_rad,
     head_position_world_m,
     head_yaw_rad,
-    required_pan_rad,
     theta_ac_rad,
 )
 from .intrinsics import CameraIntrinsics
 from .level_pose import LevelPoseSolution, project_level, solve_level_pose, tag_corners_world_m
 from .marker_map import Marker, MarkerMap
-from .pan_aim import PanAim
 from .tag_views import solver_starts, upright
 
 
@@ -55,7 +48,8 @@ class EstimatorTuning:
     """The config's `localization.estimator` section: how the pose solver weighs and refuses evidence, and
     the pan aim's hand-over limits. The defaults are the values the shipped configs set."""
 
-    # the current marker is kept while the pan needs less than pan.limit_rad less this to face it
+    # the pan's tuning (pan_aim.PanAim, built from this section): keep the followed marker while the pan needs
+    # less than pan.limit_rad less this to face it
     switch_margin_deg: float = spec(0.0, 90.0, default=15.0)
     min_decision_margin: float = spec(0.0, 1000.0, default=0.0)  # AprilTag decision margin; below: ignored
     # assumed corner noise: weighs the priors against the corners and scales the reported sigmas
@@ -83,13 +77,13 @@ class HeadPose:
     x_m: float
     y_m: float
     yaw_rad: float  # θ_head, world yaw of the head module
-    marker_id: int  # the marker the pan axis follows (see the marker choice)
+    marker_id: int  # the marker it is reported against: the pan's board when the frame used it, else the most prominent
     stamp_s: float  # capture time of the frame it came from
     theta_ac_rad: float = 0.0  # of marker_id: β_m − ψ_cam
     distance_m: float = 0.0  # optical centre to marker_id's centre
     camera_z_m: float = 0.0  # estimated optical-centre height, a plausibility figure
     reproj_err_px: float = 0.0  # RMS corner reprojection error of the solution (u and v, all tags used)
-    marker_ids: tuple[int, ...] = ()  # every marker the pose was solved from
+    marker_ids: tuple[int, ...] = ()  # every marker the pose was solved from, most prominent first
     yaw_sigma_rad: float = 0.0  # 1σ of ψ (hence θ_head) if corners are good to corner_sigma_px
     xy_sigma_m: float = 0.0  # 1σ of the position along its worst horizontal direction, same assumption
 
@@ -112,15 +106,11 @@ DEFAULT_TUNING = EstimatorTuning()
 
 
 class LocalizationEstimator:
-    def __init__(self, marker_map: MarkerMap, geometry: HeadGeometry, pan_limit_rad: float = PAN_LIMIT_RAD,
-                 tuning: EstimatorTuning = DEFAULT_TUNING, intrinsics: CameraIntrinsics | None = None,
-                 aim: str = "square"):
+    def __init__(self, marker_map: MarkerMap, geometry: HeadGeometry, tuning: EstimatorTuning = DEFAULT_TUNING,
+                 intrinsics: CameraIntrinsics | None = None):
         """`tuning`: the config's localization.estimator (see EstimatorTuning). `intrinsics`: the pinhole
-        (fx, fy, cx, cy) of the (undistorted) corners; `update` needs it. `aim`: "square" (the paper's pan
-        rule) or "marker" (look at the board); pan_aim.py has both."""
+        (fx, fy, cx, cy) of the (undistorted) corners; `update` needs it."""
         self.tuning = tuning
-        self.pan = PanAim(marker_map, pan_limit_rad, math.radians(tuning.switch_margin_deg), aim,
-                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m)
         self.tilt_sigma_rad = math.radians(tuning.tilt_sigma_deg)
         self.marker_map = marker_map
         self.geometry = geometry
@@ -130,19 +120,6 @@ class LocalizationEstimator:
         self._map_corners = None  # cache for expected_corners_px
         self._world: dict[tuple, np.ndarray] = {}  # (tag id, size) → world corners
         self._history: deque = deque(maxlen=2)  # (stamp, camera xyz, θ_head) of the last solutions
-
-    @property
-    def marker_id(self) -> int | None:
-        """The marker the pan axis follows (the pan aim's)."""
-        return self.pan.marker_id
-
-    @marker_id.setter
-    def marker_id(self, marker_id: int | None) -> None:
-        self.pan.marker_id = marker_id
-
-    @property
-    def pan_limit_rad(self) -> float:
-        return self.pan.limit_rad
 
     def _candidates(self, detections: list[Detection]) -> list[tuple[Detection, Marker]]:
         out = []
@@ -207,12 +184,13 @@ class LocalizationEstimator:
         return sol is not None and float(sol.tag_rms_px.max()) <= self.tuning.max_reproj_px
 
     def update(self, detections: list[Detection], pan_angle_at_capture_rad: float, stamp_s: float,
-               head_yaw_prior: tuple[float, float] | None = None) -> HeadPose | None:
+               head_yaw_prior: tuple[float, float] | None = None, followed_id: int | None = None) -> HeadPose | None:
         """New estimate from one frame's detections, or None (no usable marker, a solution that does not fit
         the corners, or a frame older than the last).
 
         `head_yaw_prior` = (θ_head, σ) in rad at capture time, optional: e.g. the daemon's last head yaw plus
         the known body bend since. It matters with one marker in view, whose rotation is weakly observed.
+        `followed_id`: the board the pan follows (PanAim's), reported against when the frame used it.
         """
         if self.intrinsics is None:
             raise ValueError("LocalizationEstimator needs `intrinsics` to solve the pose from the corners")
@@ -241,39 +219,18 @@ class LocalizationEstimator:
         if max(abs(sol.roll_rad), abs(sol.pitch_rad)) > _MAX_PRIOR_SIGMAS * self.tilt_sigma_rad:
             return None  # only a tilted camera fits these corners: a wrong map entry or tag size, not the robot
         psi = sol.camera_yaw_rad
-        # (detection, marker, θ_ac from the solved yaw, pan needed to face it squarely)
-        rows = [(d, m, wrap_angle(m.beta_rad - psi)) for d, m in cands]
-        rows = [(d, m, th, required_pan_rad(th, pan)) for d, m, th in rows]
-        chosen, follow_it = self._choose(rows, sol.camera_xyz_m)
+        # (detection, marker, θ_ac from the solved yaw), most prominent first: the order the report lists them in
+        rows = sorted(((d, m, wrap_angle(m.beta_rad - psi)) for d, m in cands),
+                      key=lambda r: (-r[0].area_px, abs(r[2]), r[0].id))
+        reported = next((r for r in rows if r[1].id == followed_id), rows[0])
         self.last_solution = sol
-        return self._pose(chosen, sol, psi, pan, rows, stamp_s, follow_it)
+        return self._pose(reported, sol, psi, pan, rows, stamp_s)
 
-    def _choose(self, rows, cam_xyz_m) -> tuple[tuple, bool]:
-        """The row the pose is reported against, and whether the pan is to follow its board (see the module
-        docstring for aim "square"; with aim "marker" the pan keeps its board and PanAim hands over)."""
-        reach = self.pan.reach_rad
-        if self.pan.aim == "marker":
-            chosen = next((r for r in rows if r[1].id == self.marker_id), None)
-            if chosen is None and self.marker_id is None:  # first fix: the visible board seen most face-on
-                chosen = min(rows, key=lambda r: (round(self.pan.obliqueness(r[1], cam_xyz_m) / 0.17),
-                                                  -r[0].area_px, r[0].id))
-            if chosen is None:  # the pan's board is out of view this frame: report the pose via another tag
-                return max(rows, key=lambda r: r[0].area_px), False
-            return chosen, True
-        # the paper's rule: keep the image plane parallel to the marker's
-        chosen = next((r for r in rows if r[0].id == self.marker_id and abs(r[3]) <= reach), None)
-        if chosen is None:
-            pool = [r for r in rows if abs(r[3]) <= reach] or rows
-            chosen = min(pool, key=lambda r: (-r[0].area_px, abs(r[2]), r[0].id))
-        return chosen, True
-
-    def _pose(self, chosen, sol, psi, pan, rows, stamp_s, follow_it: bool) -> HeadPose:
-        """The HeadPose of a solution, reported against `chosen` (whose board the pan follows if follow_it)."""
-        _, marker, th, _ = chosen
+    def _pose(self, reported, sol, psi, pan, rows, stamp_s) -> HeadPose:
+        """The HeadPose of a solution, reported against the row `reported` (θ_ac, distance of that marker)."""
+        _, marker, th = reported
         cam = sol.camera_xyz_m
         xy = head_position_world_m(cam, psi, self.geometry.camera_ahead_of_pan_axis_m)
-        if follow_it:
-            self.marker_id = marker.id
         self._history.append((float(stamp_s), sol.camera_xyz_m, wrap_angle(psi - pan)))
         self.last = HeadPose(float(xy[0]), float(xy[1]), wrap_angle(psi - pan), marker.id, float(stamp_s), th,
                              float(np.linalg.norm(marker.position_m - cam)), float(cam[2]), sol.reproj_rms_px,
@@ -323,13 +280,7 @@ class LocalizationEstimator:
         """How old the latest estimate is (inf before the first one)."""
         return math.inf if self.last is None else max(0.0, now_s - self.last.stamp_s)
 
-    def pan_command(self, head_yaw_rad: float, head_xy_m=None) -> float | None:
-        """The pan angle for the current marker, clamped to ±pan_limit; None before the first fix
-        (PanAim.command; `head_xy_m` lets aim "marker" hand over to the next board)."""
-        return self.pan.command(head_yaw_rad, head_xy_m, self.last.marker_ids if self.last is not None else ())
-
     def reset(self) -> None:
-        self.pan.reset()
         self.last = None
         self.last_solution = None
         self._history.clear()

@@ -1,18 +1,23 @@
-"""The daemon's view of localisation: one frame in, a head pose (or None) out, plus the pan commands.
+"""The daemon's view of localisation: one frame in, a head pose (or None) out, and the pan's owner beside it.
 
 The pose is solved from every mapped tag in the frame at once (estimator.py, level_pose.py), so with ROI
 tracking on, every tag is tracked, not only the one the pan axis follows.
 
-Wraps the detector (created once), the intrinsics, the marker map and the estimator, so the control loop
-holds one object and the harness and the robot build it from the same config keys.
+Wraps the detector (created once), the intrinsics, the marker map, the estimator and the pan's owner (`pan`, a
+PanAim: the board it follows, its commands, the acquire sweep), so the control loop holds one object and the
+harness and the robot build it from the same config keys. The estimator reports each fix (the markers it used);
+`update` hands it to the owner, which decides which board the pan follows; the detector searches first where
+that board is.
 """
 from __future__ import annotations
+
+import math
 
 from .detector import TagDetector
 from .estimator import DEFAULT_TUNING, EstimatorTuning, HeadGeometry, HeadPose, LocalizationEstimator
 from .intrinsics import CameraIntrinsics, load_intrinsics
 from .marker_map import MarkerMap, load_marker_map
-from .pan_aim import search_pan_angle
+from .pan_aim import PanAim
 
 EXPECTED_SLACK_PX = 48.0  # tags this far outside the predicted view are searched too, if the found ones say so
 
@@ -23,11 +28,11 @@ class Localizer:
                  tuning: EstimatorTuning = DEFAULT_TUNING):
         self.intrinsics, self.marker_map, self.roi_tracking = intrinsics, marker_map, roi_tracking
         self.detector = TagDetector(family=marker_map.tag_family, quad_decimate=decimate)
-        self.estimator = LocalizationEstimator(marker_map, geometry, pan_limit_rad=pan_limit_rad, tuning=tuning,
-                                               intrinsics=intrinsics, aim=aim)
+        self.estimator = LocalizationEstimator(marker_map, geometry, tuning=tuning, intrinsics=intrinsics)
+        self.pan = PanAim(marker_map, pan_limit_rad, math.radians(tuning.switch_margin_deg), aim,
+                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m)
         self._ids: list[int] = []
         self.last_detections: list = []  # every tag found in the last frame (Detection)
-        self._sweep_start = (0.0, 1)
 
     def update(self, frame, pan_angle_at_capture_rad: float,
                head_yaw_prior: tuple[float, float] | None = None) -> HeadPose | None:
@@ -41,24 +46,20 @@ class Localizer:
             # in its crop: the pose is solved from all of them, not just the one the pan follows
             expected = self.estimator.expected_corners_px(slack_px=EXPECTED_SLACK_PX, stamp_s=frame.stamp_s,
                                                           pan_rad=pan)
-            dets = self.detector.track_many(gray, self.intrinsics, size, focus_id=self.estimator.marker_id,
+            dets = self.detector.track_many(gray, self.intrinsics, size, focus_id=self.pan.followed_id,
                                             expected_corners_px=expected)
         else:
             dets = self.detector.detect(gray, self.intrinsics, size, estimate_pose=False)
         self.last_detections = dets
         self._ids = [d.id for d in dets]
-        return self.estimator.update(dets, pan_angle_at_capture_rad, frame.stamp_s, head_yaw_prior)
+        fix = self.estimator.update(dets, pan_angle_at_capture_rad, frame.stamp_s, head_yaw_prior,
+                                    followed_id=self.pan.followed_id)
+        if fix is not None:
+            self.pan.on_fix(fix.marker_ids, (fix.x_m, fix.y_m), fix.yaw_rad)
+        return fix
 
     def last_detection_ids(self) -> list[int]:
         return self._ids
-
-    def pan_command(self, head_yaw_rad: float, limit_rad: float, head_xy_m=None) -> float:
-        cmd = self.estimator.pan_command(head_yaw_rad, head_xy_m)
-        return 0.0 if cmd is None else max(-limit_rad, min(limit_rad, cmd))
-
-    def sweep_pan(self, elapsed_s: float, limit_rad: float, sweep_rad_s: float) -> float:
-        start, direction = self._sweep_start
-        return search_pan_angle(elapsed_s, start, direction, sweep_rad_s, limit_rad)
 
     def close(self) -> None:
         self.detector.close()

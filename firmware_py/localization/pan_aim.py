@@ -1,4 +1,7 @@
-"""Where the pan axis points: the board it follows, the hand-over to the next board, and the acquire sweep.
+"""The pan axis's one owner: the board it follows, the angle last commanded, the limit, the hand-over between
+boards and the acquire sweep. The estimator reports (the boards a fix was solved from, most prominent first);
+PanAim decides. The daemon gives it, each tick, the time on the injected clock, the head estimate, the ids
+detected in the last frame and the ids used in the last fix, and sends what it returns.
 
 Two aims (config `pan.aim`):
 - "marker" (the default in both shipped configs): θ_PT = wrap(bearing(head → board centre) − θ_head). The
@@ -6,10 +9,19 @@ Two aims (config `pan.aim`):
   the pan hands over to the next board before the current one is lost (`PanAim._handover`).
 - "square" (the paper, eq. 3 generalised): θ_PT = wrap(β_m − θ_head), the image plane parallel to the
   marker's. It lets a board slide out of view once the robot is sideways of it by ~0.6 × its distance.
+
+The board followed (`followed_id`), decided on each fix (`on_fix`):
+- aim "marker": the first fix picks the used board seen most face-on (then the most prominent); from then on
+  the hand-over alone changes it (`command`).
+- aim "square" (the paper's rule): the current marker is kept while the fix used it and the pan angle needed to
+  face it squarely, |wrap(β_m − θ_head)|, is within the limit less the switch margin; otherwise the most
+  prominent used marker within that range (the estimator's order: largest in the image, then the smaller |θ_ac|,
+  then the smaller id); if none is in range, the most prominent of all.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Collection, Sequence
 
 import numpy as np
 
@@ -19,8 +31,11 @@ from .geometry import PAN_LIMIT_RAD
 from .marker_map import Marker, MarkerMap
 
 AIMS = ("marker", "square")
-HANDOVER_HOLD_CALLS = 75  # a board just handed over to is kept this many calls (1.5 s at 50 Hz)
+HANDOVER_HOLD_S = 1.5  # a board just handed over to is kept this long (on the injected clock) if the pan reaches it
+DRIFT_TAU_S = 1.0  # the aim's drift (which way a lost board went) is its command rate smoothed over this: the
+#                    gait swings the head, and the aim with it, ±0.26 rad every 2 s; the bearing drifts slowly
 _CURRENT_SLACK_RAD = math.radians(10.0)  # the current board's slack on the hand-over rules (hysteresis)
+_HOLD_EPS_S = 1e-9  # clock sums: 75 ticks of 0.02 s are 1.5 s give or take a few ulps
 
 
 def search_pan_angle(elapsed_s: float, start_rad: float = 0.0, direction: int = 1, sweep_rad_s: float = 1.0,
@@ -42,7 +57,9 @@ def search_pan_angle(elapsed_s: float, start_rad: float = 0.0, direction: int = 
 
 
 class PanAim:
-    """The board the pan follows (`marker_id`, set by the estimator on each fix) and the pan command for it."""
+    """The pan's owner. Every pan command the daemon sends comes from `command`, `sweep` or `centre`, so the
+    last one (`last_cmd_rad`) is where the pan was sent: the sweep starts there, the dead-zone rule waits on
+    its side, the hand-over measures the swing from it."""
 
     def __init__(self, marker_map: MarkerMap, limit_rad: float, switch_margin_rad: float, aim: str = "square",
                  max_obliqueness_rad: float = math.radians(45.0), max_range_m: float = 5.0):
@@ -51,9 +68,12 @@ class PanAim:
         self.marker_map, self.aim = marker_map, aim
         self.limit_rad, self.switch_margin_rad = float(limit_rad), float(switch_margin_rad)
         self.max_obliqueness_rad, self.max_range_m = float(max_obliqueness_rad), float(max_range_m)
-        self.marker_id: int | None = None
-        self._last_cmd_rad: float | None = None
-        self._hold = 0  # calls left during which a new board is kept (see _handover)
+        self.followed_id: int | None = None
+        self.last_cmd_rad: float | None = None
+        self._drift_rad_s = 0.0  # the aim's command rate, smoothed (DRIFT_TAU_S): the sweep starts that way
+        self._aimed: tuple[float, float] | None = None  # (t_s, angle) of the last aim command
+        self._hold_until_s = -math.inf  # a board just handed over to is kept until then (see _handover)
+        self._sweep_from: tuple[float, int] | None = None  # (start, direction) of the sweep in progress
         self._centres: dict[int, np.ndarray] = {}
 
     @property
@@ -61,52 +81,98 @@ class PanAim:
         """The pan angle within which a board may be kept or chosen."""
         return self.limit_rad - self.switch_margin_rad
 
-    def command(self, head_yaw_rad: float, head_xy_m=None, seen_ids=()) -> float | None:
-        """The pan angle for the current board, clamped to ±limit; None before the first fix. `head_yaw_rad`
-        and `head_xy_m` are the caller's best current estimates (predicted between fixes); `seen_ids` the
-        markers of the last pose, preferred when handing over."""
-        if self.marker_id is None:
-            return None
+    # ------------------------------------------------------------------------------------ the decisions
+    def on_fix(self, used_ids: Sequence[int], head_xy_m: Sequence[float], head_yaw_rad: float) -> None:
+        """A new fix, solved from `used_ids` (most prominent first), the head at head_xy_m / head_yaw_rad at
+        its capture: the board to follow (see the module docstring)."""
+        used = [m for m in (self.marker_map.get(i) for i in used_ids) if m is not None]
+        if not used:
+            return
+        if self.aim == "marker":
+            if self.followed_id is None:  # the first fix: the visible board seen most face-on
+                here = np.asarray(head_xy_m, dtype=float)
+                self.followed_id = min(enumerate(used), key=lambda r: (
+                    round(self.obliqueness(r[1], here) / 0.17), r[0], r[1].id))[1].id
+            return
+        def needed(m: Marker) -> float:  # the pan angle that faces m squarely
+            return abs(wrap_angle(m.beta_rad - head_yaw_rad))
+        if any(m.id == self.followed_id and needed(m) <= self.reach_rad for m in used):
+            return
+        self.followed_id = next((m.id for m in used if needed(m) <= self.reach_rad), used[0].id)
+
+    def command(self, t_s: float, head_yaw_rad: float, head_xy_m: Sequence[float] | None,
+                detected_ids: Collection[int] = (), used_ids: Collection[int] = ()) -> float:
+        """The pan angle for the followed board, within ±limit (0 before the first fix). `head_yaw_rad` and
+        `head_xy_m`: the daemon's best estimates now (carried on between fixes); `detected_ids`: the tags in
+        the last frame; `used_ids`: those the last fix was solved from, preferred when handing over."""
+        if self.followed_id is None:
+            return self.centre()
         if self.aim == "marker" and head_xy_m is not None:
-            self.marker_id = self._handover(head_xy_m, head_yaw_rad, set(seen_ids))
-            target = wrap_angle(self.aim_yaw(self.marker_map.get(self.marker_id), head_xy_m) - head_yaw_rad)
+            self.followed_id = self._handover(t_s, head_xy_m, head_yaw_rad, set(used_ids))
+            target = wrap_angle(self.aim_yaw(self.marker_map.get(self.followed_id), head_xy_m) - head_yaw_rad)
         else:
-            target = wrap_angle(self.marker_map.get(self.marker_id).beta_rad - head_yaw_rad)
+            target = wrap_angle(self.marker_map.get(self.followed_id).beta_rad - head_yaw_rad)
         lim = self.limit_rad
         if abs(target) > lim:  # behind, in the pan's dead zone: wait at the limit on the side the pan is on,
-            side = self._last_cmd_rad if self._last_cmd_rad else target  # never swing it round the front
+            side = self.last_cmd_rad if self.last_cmd_rad else target  # never swing it round the front
             target = math.copysign(lim, side)
-        self._last_cmd_rad = float(target)
-        return self._last_cmd_rad
+        self._track_drift(t_s, target)
+        self._sweep_from = None
+        return self._sent(target)
 
+    def sweep(self, elapsed_s: float, sweep_rad_s: float) -> float:
+        """The acquire sweep, `elapsed_s` into it: from the last command, the way the commands were moving."""
+        if self._sweep_from is None:
+            self._sweep_from = (self.last_cmd_rad or 0.0, 1 if self._drift_rad_s >= 0.0 else -1)
+            self._aimed, self._drift_rad_s = None, 0.0  # a new drift after the sweep
+        start, direction = self._sweep_from
+        return self._sent(search_pan_angle(elapsed_s, start, direction, sweep_rad_s, self.limit_rad))
+
+    def centre(self) -> float:
+        """The safe pose's pan angle (start-up, the stops)."""
+        self._sweep_from = None
+        return self._sent(0.0)
+
+    def _sent(self, angle_rad: float) -> float:
+        self.last_cmd_rad = float(angle_rad)
+        return self.last_cmd_rad
+
+    def _track_drift(self, t_s: float, angle_rad: float) -> None:
+        if self._aimed is not None and t_s > self._aimed[0]:
+            dt_s = t_s - self._aimed[0]
+            a = min(1.0, dt_s / DRIFT_TAU_S)
+            self._drift_rad_s += a * ((angle_rad - self._aimed[1]) / dt_s - self._drift_rad_s)
+        self._aimed = (t_s, angle_rad)
+
+    # -------------------------------------------------------------------------------------- the hand-over
     def _feasible(self, m: Marker, here: np.ndarray, head_yaw_rad: float, slack_rad: float = 0.0) -> bool:
         pan = wrap_angle(self.aim_yaw(m, here) - head_yaw_rad)
         return (float(np.hypot(*(self.board_centre(m) - here))) <= self.max_range_m
                 and abs(pan) <= min(self.reach_rad + slack_rad, self.limit_rad)
                 and self.obliqueness(m, here) <= self.max_obliqueness_rad + slack_rad)
 
-    def _handover(self, head_xy_m, head_yaw_rad: float, seen: set[int]) -> int:
+    def _handover(self, t_s: float, head_xy_m: Sequence[float], head_yaw_rad: float, seen: set[int]) -> int:
         """The board the pan should look at: the current one while it is seen within max_obliqueness of
         face-on, within max_range_m and within the pan's reach less the switch margin; otherwise the board
         that is, seen most face-on (then nearest). Chosen from the map, so the pan turns to the next board
         before the current one is lost: the paper's future work, selecting a marker in the direction the
         head faces."""
         here = np.asarray(head_xy_m, dtype=float)
-        current = self.marker_map.get(self.marker_id)
+        current = self.marker_map.get(self.followed_id)
         # hysteresis: the head swings ±0.26 rad with the gait, so a board at the edge of the rules would be
         # dropped and taken back every half wave; the current board keeps 10° of slack on both rules, and a
-        # board just handed over to is kept for HANDOVER_HOLD_CALLS calls if the pan reaches it
-        self._hold = max(0, self._hold - 1)
+        # board just handed over to is kept for HANDOVER_HOLD_S if the pan reaches it
+        held = t_s < self._hold_until_s - _HOLD_EPS_S
         if current is not None and (self._feasible(current, here, head_yaw_rad, _CURRENT_SLACK_RAD)
-                                    or (self._hold and self._feasible(current, here, head_yaw_rad,
-                                                                      self.switch_margin_rad))):
+                                    or (held and self._feasible(current, here, head_yaw_rad,
+                                                                self.switch_margin_rad))):
             return current.id
         options = [m for m in self.marker_map.markers.values() if self._feasible(m, here, head_yaw_rad)]
         if not options:
-            return self.marker_id
-        now = self._last_cmd_rad or 0.0
+            return self.followed_id
+        now = self.last_cmd_rad or 0.0
 
-        def swing(m) -> float:  # how far the pan must turn to it
+        def swing(m: Marker) -> float:  # how far the pan must turn to it
             return abs(wrap_angle(self.aim_yaw(m, here) - head_yaw_rad) - now)
 
         # a board already in the image first, then the shortest swing of the pan (the view goes empty while
@@ -114,9 +180,10 @@ class PanAim:
         best = min(options, key=lambda m: (m.id not in seen, round(swing(m) / 0.35),
                                            round(self.obliqueness(m, here) / 0.17),
                                            float(np.hypot(*(self.board_centre(m) - here))), m.id))
-        self._hold = HANDOVER_HOLD_CALLS
+        self._hold_until_s = t_s + HANDOVER_HOLD_S
         return best.id
 
+    # -------------------------------------------------------------------------------------- the geometry
     def board_centre(self, marker: Marker) -> np.ndarray:
         """Centre of the board a tag sits on: the mean of the mapped tags within 0.6 m facing the same way
         (a board with two tags is looked at between them, so both stay in view)."""
@@ -127,14 +194,15 @@ class PanAim:
             self._centres[marker.id] = np.mean(near, axis=0)
         return self._centres[marker.id]
 
-    def aim_yaw(self, marker: Marker, from_xy) -> float:
+    def aim_yaw(self, marker: Marker, from_xy: Sequence[float]) -> float:
         c = self.board_centre(marker)
         return math.atan2(c[1] - from_xy[1], c[0] - from_xy[0])
 
-    def obliqueness(self, marker: Marker, from_xy) -> float:
+    def obliqueness(self, marker: Marker, from_xy: Sequence[float]) -> float:
         """How far off its face normal the board is seen (0 = face on)."""
         return abs(wrap_angle(self.aim_yaw(marker, from_xy) - marker.beta_rad))
 
     def reset(self) -> None:
-        self.marker_id = None
-        self._last_cmd_rad = None
+        self.followed_id = None
+        self.last_cmd_rad = None
+        self._drift_rad_s, self._aimed, self._hold_until_s, self._sweep_from = 0.0, None, -math.inf, None
