@@ -7,10 +7,18 @@ sections only the daemon and the harness read are declared here. Every field's r
 `firmware_py.schema.spec` metadata, which the loader below checks.
 
 Every error is one line naming the file, the key and what was expected (ConfigError); the CLI prints it and
-exits with code 2. Relative file paths in the config are relative to the config file's folder.
+exits with code 2. Every relative path in a config (the schema's path fields: `spec(relpath=True)` or
+`spec(file=True)`) is relative to the folder of the file that names it.
+
+A config may hold only what it changes over another: `extends: PATH` (relative to its folder) names the base,
+whose keys it overlays, a mapping merged key by key, anything else (a value, a list) replaced. The harness's
+config is robot.yaml's with the device endpoints and the harness's own sections (sim_harness/configs/
+harness.yaml). The merged mapping goes through the one validation, and so does a config changed in code
+(`with_changes`).
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -148,7 +156,7 @@ class DevicesCfg:
 
 @dataclass(frozen=True, kw_only=True)
 class LoggingCfg:
-    run_root_dir: str = _f()
+    run_root_dir: str = _f(relpath=True)  # relative: from the config file's folder
     keep_runs: int = _f(1, 100000)
     max_total_mb: float = _f(1.0, 1e7)
     flush_period_s: float = _f(0.01, 1.0)
@@ -255,14 +263,15 @@ class Config:
 
 
 class _Loader:
-    def __init__(self, source: str, require_files: bool = True):
+    def __init__(self, source: str, require_files: bool = True, label: str | None = None):
+        """`label`: how messages name the config (default `source`; a config over another names both)."""
         self.source = source
+        self.label = label or source
         self.require_files = require_files
-        self.base_dir = os.path.dirname(os.path.abspath(source)) if source else os.getcwd()
         self.loaded: dict[str, object] = {}  # dotted key → value, for the fields copied from another section
 
     def fail(self, key: str, expected: str, got) -> typing.NoReturn:
-        raise ConfigError(f"{self.source}: {key}: expected {expected}, got {got!r}")
+        raise ConfigError(f"{self.label}: {key}: expected {expected}, got {got!r}")
 
     def build(self, cls, data, prefix: str):
         if not isinstance(data, dict):
@@ -293,7 +302,7 @@ class _Loader:
                 return f.default
             if f.default_factory is not dataclasses.MISSING:
                 return f.default_factory()
-        raise ConfigError(f"{self.source}: {key}: missing (expected {describe(f.metadata, typ)})")
+        raise ConfigError(f"{self.label}: {key}: missing (expected {describe(f.metadata, typ)})")
 
     def value(self, typ, meta, raw, key):
         origin = typing.get_origin(typ)
@@ -325,10 +334,8 @@ class _Loader:
             raise TypeError(typ)
         if out_of_spec(meta, val):
             self.fail(key, describe(meta, typ), raw)
-        if meta.get("relpath") and val:
-            val = val if os.path.isabs(val) else os.path.normpath(os.path.join(self.base_dir, val))
-            if meta.get("file") and self.require_files and not os.path.isfile(val):
-                raise ConfigError(f"{self.source}: {key}: file not found: {val}")
+        if meta.get("file") and val and self.require_files and not os.path.isfile(val):  # made absolute before
+            raise ConfigError(f"{self.label}: {key}: file not found: {val}")
         return val
 
     def number(self, typ, meta, raw, key):
@@ -351,12 +358,12 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
     try:
         parse_path(cfg.task.path)
     except PathSpecError as exc:
-        raise ConfigError(f"{ld.source}: task.path: {exc}") from None
+        raise ConfigError(f"{ld.label}: task.path: {exc}") from None
     if cfg.controller.kind == "policy" and ld.require_files and not os.path.isfile(cfg.controller.policy_file or ""):
-        raise ConfigError(f"{ld.source}: controller.policy_file: file not found: {cfg.controller.policy_file!r}"
+        raise ConfigError(f"{ld.label}: controller.policy_file: file not found: {cfg.controller.policy_file!r}"
                           " (needed when controller.kind is policy)")
     if cfg.controller.kind == "los" and cfg.controller.los is None:
-        raise ConfigError(f"{ld.source}: controller.los: missing (expected lookahead_m, kp, kd_s)")
+        raise ConfigError(f"{ld.label}: controller.los: missing (expected lookahead_m, kp, kd_s)")
     if cfg.reward.d2_m < cfg.reward.d1_m:
         ld.fail("reward.d2_m", f"≥ reward.d1_m = {cfg.reward.d1_m}", cfg.reward.d2_m)
     if cfg.recovery.retry_backoff_max_s < cfg.recovery.retry_backoff_min_s:
@@ -370,7 +377,7 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
         ld.fail("devices.joints.channels", f"{cfg.robot.n_joints} channels, one per joint", f"{len(chans)} channels")
     if cfg.harness is not None and len(cfg.harness.start) != 3:
         ld.fail("harness.start", "[x_m, y_m, yaw_rad]", cfg.harness.start)
-    for i, (lo, hi) in enumerate(_ranges(cfg.sim, ld.source)):
+    for i, (lo, hi) in enumerate(_ranges(cfg.sim, ld.label)):
         if lo > hi:
             ld.fail(f"sim.{_RANGE_KEYS[i]}", "[low, high] with low ≤ high", [lo, hi])
     _check_randomization(cfg.sim, ld)
@@ -411,21 +418,120 @@ def _check_randomization(sim: SimCfg | None, ld: _Loader) -> None:
 
 
 def load_config_dict(data: dict, source: str = "<dict>", require_files: bool = True) -> Config:
-    ld = _Loader(source, require_files)
+    """Validate a config mapping as if read from the file `source` (its relative paths from that file's folder,
+    its `extends` applied)."""
+    data, files = _expanded(data, source, (os.path.abspath(source),))
+    return _validated(data, source, require_files, _label(files))
+
+
+def load_config(path: str, require_files: bool = True) -> Config:
+    """Read and validate a config file (over the one it `extends`, if any); raise ConfigError with a one-line
+    message on any problem.
+
+    require_files=False skips only the checks that the files it names exist (calibration writes some of them)."""
+    data, files = _read_tree(path, ())
+    return _validated(data, path, require_files, _label(files))
+
+
+def read_config_tree(path: str) -> dict:
+    """The whole mapping a config file describes, as load_config validates it: its keys over those of the file it
+    `extends` (and so on), every relative path made absolute from the folder of the file that names it."""
+    data, _ = _read_tree(path, ())
+    return data
+
+
+def with_changes(cfg: Config, changes: dict[str, object], why: str = "overrides") -> Config:
+    """`cfg` with dotted keys set (e.g. {"task.path": "line:y=1", "harness.duration_s": 30}), through the one
+    validation: a value out of its range is the same one-line ConfigError a file would give, naming the
+    config's file and `why`. Paths in `changes`: absolute, or relative to the working directory."""
+    data = config_to_dict(cfg)
+    for dotted, value in changes.items():
+        *sections, name = dotted.split(".")
+        node = data
+        for section in sections:
+            node = node.setdefault(section, {}) if isinstance(node, dict) else None
+        if not isinstance(node, dict):
+            raise ConfigError(f"{cfg.source} with {why}: {dotted}: expected a key of the config")
+        node[name] = value
+    return _validated(data, cfg.source, True, f"{cfg.source} with {why}")
+
+
+def _validated(data, source: str, require_files: bool, label: str) -> Config:
+    ld = _Loader(source, require_files, label)
     cfg = ld.build(Config, data, "")
     cfg = dataclasses.replace(cfg, source=source)
     _cross_checks(cfg, ld)
     return cfg
 
 
-def load_config(path: str, require_files: bool = True) -> Config:
-    """Read and validate a config file; raise ConfigError with a one-line message on any problem.
+def _label(files: list[str]) -> str:
+    """How messages name a config: its file, and the files it extends (their keys may be the bad ones)."""
+    return files[0] if len(files) == 1 else f"{files[0]} (over {', '.join(files[1:])})"
 
-    require_files=False skips only the checks that the files it names exist (calibration writes some of them)."""
+
+EXTENDS = "extends"
+
+
+def _read_tree(path: str, chain: tuple[str, ...]) -> tuple[object, list[str]]:
     if not os.path.isfile(path):
         raise ConfigError(f"{path}: config file not found")
     data = read_yaml_file(path, lambda problem: ConfigError(f"{path}: {problem}"), "a YAML config")
-    return load_config_dict(data, path, require_files)
+    return _expanded(data, path, (*chain, os.path.abspath(path)))
+
+
+def _expanded(data, source: str, chain: tuple[str, ...]) -> tuple[object, list[str]]:
+    """`data` (from `source`) with its paths resolved and its `extends` applied; and the files it came from."""
+    if not isinstance(data, dict):
+        return data, [source]  # the loader says what was expected
+    data = copy.deepcopy(data)
+    folder = os.path.dirname(os.path.abspath(source))
+    _resolve_paths(data, Config, folder)
+    base = data.pop(EXTENDS, None)
+    if base is None:
+        return data, [source]
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{source}: {EXTENDS}: expected the path of the config this one changes, got {base!r}")
+    base_path = os.path.normpath(os.path.join(folder, base))
+    if os.path.abspath(base_path) in chain:
+        raise ConfigError(f"{source}: {EXTENDS}: {base_path} extends this file again (a loop)")
+    if not os.path.isfile(base_path):
+        raise ConfigError(f"{source}: {EXTENDS}: file not found: {base_path}")
+    base_data, files = _read_tree(base_path, chain)
+    if not isinstance(base_data, dict):
+        raise ConfigError(f"{base_path}: (top level): expected a mapping of Config, got {base_data!r}")
+    return _overlay(base_data, data), [source, *files]
+
+
+def _overlay(base: dict, top: dict) -> dict:
+    """`top` over `base`: mappings merged key by key; anything else in `top` replaces."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = _overlay(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+    return out
+
+
+def _resolve_paths(raw, cls, folder: str) -> None:
+    """In place: every relative path in `raw` (a YAML mapping for the dataclass `cls`) at a path field of the
+    schema, made absolute from `folder`. Anything the schema does not expect is left to the loader to refuse."""
+    if not isinstance(raw, dict) or not dataclasses.is_dataclass(cls):
+        return
+    hints = typing.get_type_hints(cls)
+    for f in fields(cls):
+        value = raw.get(f.name)
+        typ = _without_none(hints[f.name])
+        if f.metadata.get("relpath") and isinstance(value, str) and value and not os.path.isabs(value):
+            raw[f.name] = os.path.normpath(os.path.join(folder, value))
+        elif typing.get_origin(typ) is list and isinstance(value, list):
+            for item in value:
+                _resolve_paths(item, typing.get_args(typ)[0], folder)
+        else:
+            _resolve_paths(value, typ, folder)
+
+
+def _without_none(typ):
+    if typing.get_origin(typ) in (typing.Union, types.UnionType):
+        return next(a for a in typing.get_args(typ) if a is not type(None))
+    return typ
 
 
 def config_to_dict(cfg: Config) -> dict:

@@ -20,7 +20,7 @@ import numpy as np
 import structlog
 import yaml
 
-from firmware_py.config import Config, config_to_dict, load_config
+from firmware_py.config import Config, config_to_dict, load_config, with_changes
 from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
 from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
@@ -73,22 +73,20 @@ class HarnessRun:
     summary: dict
 
 
-def with_overrides(cfg: Config, controller=None, policy=None, path=None, start=None, duration=None,
-                   faults=None, target_distance=None, perturb=None) -> Config:
-    ctrl = cfg.controller
-    if controller:
-        ctrl = dataclasses.replace(ctrl, kind=controller)
-    if policy:
-        ctrl = dataclasses.replace(ctrl, policy_file=os.path.abspath(policy))
-    task = dataclasses.replace(cfg.task, path=path) if path else cfg.task
-    if target_distance is not None:
-        task = dataclasses.replace(task, target_distance_m=float(target_distance))
-    h = cfg.harness
-    h = dataclasses.replace(h, start=list(start) if start is not None else h.start,
-                            duration_s=duration if duration is not None else h.duration_s,
-                            faults=faults if faults is not None else h.faults,
-                            perturb=perturb if perturb is not None else h.perturb)
-    return cfg.replace(controller=ctrl, task=task, harness=h)
+def with_overrides(cfg: Config, controller: str | None = None, policy: str | None = None, path: str | None = None,
+                   start=None, duration: float | None = None, faults: str | None = None,
+                   target_distance: float | None = None, perturb: str | None = None) -> Config:
+    """The config with the `python -m sim_harness run` flags (and the same keywords from code) set, validated
+    as the config file is (firmware_py.config.with_changes): a value out of its range is one ConfigError."""
+    changes = {"controller.kind": controller or None,
+               "controller.policy_file": os.path.abspath(policy) if policy else None, "task.path": path or None,
+               "task.target_distance_m": target_distance,
+               "harness.start": None if start is None else [float(v) for v in start], "harness.duration_s": duration,
+               "harness.faults": faults, "harness.perturb": perturb}  # "" faults / perturb: none, nominal
+    given = {k: v for k, v in changes.items() if v is not None}
+    if not given:
+        return cfg
+    return with_changes(cfg, given, "overrides " + ", ".join(sorted(given)))
 
 
 def maestro_board_settings(cfg: Config) -> dict:

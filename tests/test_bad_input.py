@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from firmware_py.config import ConfigError, load_config, load_config_dict
+from firmware_py.config import ConfigError, load_config, load_config_dict, read_config_tree
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT_YAML = REPO / "firmware_py" / "configs" / "robot.yaml"
@@ -80,7 +80,7 @@ def write_camera_info(path: Path, fx=615.0, fy=616.0, cx=320.0, cy=240.0, dist=(
 
 def config_copy(tmp_path: Path, base: Path = HARNESS_YAML, **edits) -> Path:
     """A copy of a shipped config with dotted keys replaced (files stay resolved against the original)."""
-    data = yaml.safe_load(base.read_text())
+    data = read_config_tree(str(base))  # robot.yaml under the harness's changes, paths resolved
     for section in ("localization",):
         for key in ("intrinsics_file", "marker_map_file"):
             data[section][key] = str((base.parent / data[section][key]).resolve())
@@ -411,7 +411,7 @@ def _with(data, dotted: str, value):
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 10**400])
 def test_every_numeric_config_key_refuses_non_finite(bad):
-    base = yaml.safe_load(HARNESS_YAML.read_text())
+    base = read_config_tree(str(HARNESS_YAML))
     source = str(HARNESS_YAML)
     leaves = list(_numeric_leaves(base))
     assert len(leaves) > 80  # the whole schema, list items included
@@ -422,7 +422,7 @@ def test_every_numeric_config_key_refuses_non_finite(bad):
 
 
 def test_harness_start_needs_three_numbers():
-    base = yaml.safe_load(HARNESS_YAML.read_text())
+    base = read_config_tree(str(HARNESS_YAML))
     with pytest.raises(ConfigError, match=r"harness\.start"):
         load_config_dict(_with(base, "harness.start", [0.0, 1.0]), str(HARNESS_YAML))
 

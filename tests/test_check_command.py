@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from firmware_py.cli import main
-from firmware_py.config import load_config
+from firmware_py.config import load_config, read_config_tree
 from firmware_py.preflight import ExerciseSettings, check_joints, check_pan
 from sim_harness.twins import Ax12aTwin, MaestroTwin
 from sim_harness.twins.maestro_twin import ROBOT_BOARD
@@ -17,8 +17,7 @@ POLICY = os.path.abspath("policies/hierarchical.onnx")
 
 
 def _config(tmp_path, pan_port, joints_port, **changes):
-    with open("sim_harness/configs/harness.yaml") as f:
-        data = yaml.safe_load(f)
+    data = read_config_tree("sim_harness/configs/harness.yaml")  # robot.yaml under the harness's changes
     data["devices"]["pan"]["port"] = pan_port
     data["devices"]["pan"]["timeout_s"] = 0.2
     data["devices"]["joints"]["port"] = joints_port

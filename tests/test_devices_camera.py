@@ -215,3 +215,41 @@ def test_requested_mode_is_set_before_size():
     assert cap.props[cv2.CAP_PROP_FOURCC] == cv2.VideoWriter_fourcc(*"YUYV")
     assert cap.props[cv2.CAP_PROP_FPS] == 30
     assert cap.released
+
+
+class RecordingEvent(threading.Event):
+    """The capture thread's stop event, noting every wait it is asked for (and waiting them)."""
+
+    def __init__(self):
+        super().__init__()
+        self.waits = []
+
+    def wait(self, timeout=None):
+        self.waits.append(timeout)
+        return super().wait(timeout)
+
+
+def test_the_daemons_camera_reconnects_with_the_configs_recovery_backoff():
+    from firmware_py.config import load_config, with_changes
+    from firmware_py.daemon.factory import build_camera
+
+    cfg = with_changes(load_config("firmware_py/configs/robot.yaml"), {
+        "recovery.retry_backoff_min_s": 0.05, "recovery.retry_backoff_max_s": 0.15,
+        "devices.camera.width": W, "devices.camera.height": H})
+    cam = build_camera(cfg, FakeClock())
+    first, second = FakeCapture(period_s=0.001), FakeCapture(period_s=0.001)
+    cam._factory = Factory(first, *[FakeCapture(opened=False) for _ in range(4)], second)  # the capture seam
+    cam._stop = RecordingEvent()
+    cam.open()
+    try:
+        assert cam.read_latest(timeout_s=1.0) is not None
+        first.unplugged.set()
+        deadline = time.monotonic() + 5.0
+        while cam.reconnects == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert cam.reconnects == 1
+    finally:
+        cam.close()
+    read_waits = 1.0 / cfg.devices.camera.fps  # between failed reads, before giving the capture up
+    backoff = [w for w in cam._stop.waits if w != pytest.approx(read_waits)]
+    assert backoff == pytest.approx([0.05, 0.1, 0.15, 0.15])  # doubling from the min, capped at the max

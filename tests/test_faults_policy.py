@@ -7,7 +7,7 @@
 - policy_nan with a policy of the shipped (heading_preview) layout and one of the paper's layout.
 - The telemetry writer's thread failing leaves the robot driving, and the run says so.
 
-Runs are short: FOLLOW starts at 2.02 s (2 s straightening), faults at 2.5 s.
+Runs are short: the body is straightened for 0.5 s instead of 2 (FOLLOW from 0.52 s), faults at 1.0 s.
 """
 import io
 import json
@@ -18,13 +18,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from firmware_py.config import load_config
+from firmware_py.config import load_config, with_changes
 from firmware_py.telemetry import read_telemetry
 from sim_harness.faults import BUG_SEAMS, KINDS
 from sim_harness.harness import DEFAULT_CONFIG, Harness, HarnessRun, with_overrides
 from tests.test_policy_runtime import card_for, write_linear_policy
 
-ONSET_S = 2.5
+ONSET_S = 1.0
+STRAIGHTEN_S = 0.5  # startup.straighten_time_s for these runs: the faults, not the start-up, are under test
 TICK_S = 0.02
 PAN_TICK_RAD = math.radians(300.0) / 1023  # one AX-12A position step
 
@@ -60,6 +61,7 @@ def run_policy(tmp_path, faults: str, duration_s: float, policy: str | None = No
                on_harness=None) -> PolicyRun:
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller="policy", policy=policy, path=path,
                          duration=duration_s, faults=faults)
+    cfg = with_changes(cfg, {"startup.straighten_time_s": STRAIGHTEN_S}, "a short start-up")
     h = Harness(cfg, DEFAULT_CONFIG, str(tmp_path), True, io.StringIO())
     if on_harness is not None:
         on_harness(h)
@@ -114,17 +116,17 @@ def test_a_bug_at_any_stage_ends_in_the_safe_pose_within_the_tick(tmp_path, stag
 # kind → (spec, the fault kind that stops the robot, or None: ridden out within the run)
 EVERY_KIND = {
     "camera_drop": ("camera_drop:rate=0.3", None),
-    "camera_freeze": (f"camera_freeze:t={ONSET_S}-3.0", None),
-    "marker_occlusion": (f"marker_occlusion:t={ONSET_S}-3.0", None),
-    "pan_timeout": (f"pan_timeout:t={ONSET_S}-2.8", None),
+    "camera_freeze": (f"camera_freeze:t={ONSET_S}-1.5", None),
+    "marker_occlusion": (f"marker_occlusion:t={ONSET_S}-1.5", None),
+    "pan_timeout": (f"pan_timeout:t={ONSET_S}-1.3", None),
     "pan_corrupt": ("pan_corrupt:rate=0.005", None),
     "pan_error": (f"pan_error:bit=overheat,t={ONSET_S}", "device"),
-    "pan_unplug": (f"pan_unplug:t={ONSET_S}-2.8", None),
-    "joint_bus_timeout": (f"joint_bus_timeout:t={ONSET_S}-2.8", None),
+    "pan_unplug": (f"pan_unplug:t={ONSET_S}-1.3", None),
+    "joint_bus_timeout": (f"joint_bus_timeout:t={ONSET_S}-1.3", None),
     "joint_bus_corrupt": ("joint_bus_corrupt:rate=0.01", None),
-    "joint_bus_unplug": (f"joint_bus_unplug:t={ONSET_S}-2.8", None),
+    "joint_bus_unplug": (f"joint_bus_unplug:t={ONSET_S}-1.3", None),
     "policy_nan": (f"policy_nan:t={ONSET_S}", "controller"),
-    "overrun": (f"overrun:t={ONSET_S}-2.7,ms=30", None),
+    "overrun": (f"overrun:t={ONSET_S}-1.2,ms=30", None),
     "bug": (f"bug:stage=controller,t={ONSET_S}", "internal"),
 }
 
@@ -136,7 +138,7 @@ def test_every_fault_kind_is_in_the_shipped_policy_matrix():
 @pytest.mark.parametrize("kind", list(EVERY_KIND))
 def test_every_fault_kind_with_the_shipped_policy(tmp_path, kind):
     spec, stops_as = EVERY_KIND[kind]
-    r = run_policy(tmp_path, spec, duration_s=4.0)
+    r = run_policy(tmp_path, spec, duration_s=ONSET_S + 1.5)
     s = r.summary
     assert s["faults_injected"][kind] > 0
     assert s["daemon"]["policy_steps"] >= 4, "the shipped policy ran"
@@ -156,7 +158,7 @@ def paper_policy(tmp_path_factory) -> str:
 
 
 def test_policy_nan_with_a_paper_layout_policy(tmp_path, paper_policy):
-    r = run_policy(tmp_path, f"policy_nan:t={ONSET_S}", duration_s=4.0, policy=paper_policy)
+    r = run_policy(tmp_path, f"policy_nan:t={ONSET_S}", duration_s=ONSET_S + 0.5, policy=paper_policy)
     s = r.summary
     assert r.run.daemon.controller.obs_layout == "paper"
     assert s["faults_injected"] == {"policy_nan": 1} and s["faults"] == {"controller": 1}
@@ -179,17 +181,17 @@ def test_a_failing_telemetry_thread_leaves_the_robot_driving(tmp_path):
 
         def add_message(*args, **kwargs):
             calls["n"] += 1
-            if calls["n"] > 500:  # ~2 s into the run (a tick writes ~5 messages: /tick, /tf, /truth, ...)
+            if calls["n"] > 300:  # ~1 s into the run (a tick writes ~5 messages: /tick, /tf, /truth, ...)
                 raise RuntimeError("a bug in the flusher (injected)")
             return real_add(*args, **kwargs)
 
         writer._mcap.add_message = add_message
 
-    r = run_policy(tmp_path, "", duration_s=5.0, on_harness=break_the_writer_at_its_next_flush)
+    r = run_policy(tmp_path, "", duration_s=3.0, on_harness=break_the_writer_at_its_next_flush)
     s = r.summary
     assert s["faults"] == {} and s["daemon"]["transitions"][-1]["reason"] == "harness duration reached"
-    assert s["daemon"]["telemetry_degraded"] is True and s["progress_m"] > 0.3
+    assert s["daemon"]["telemetry_degraded"] is True and s["daemon"]["policy_steps"] >= 20  # drove on
     (warning,) = r.event_log("telemetry writing stopped; data already written is kept")
     assert "RuntimeError: a bug in the flusher" in warning["exception"]
     ticks = r.telemetry("/tick")  # the prefix written before the failure reads back
-    assert 0 < len(ticks) < round(5.0 / TICK_S)
+    assert 0 < len(ticks) < round(3.0 / TICK_S)

@@ -10,14 +10,14 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from firmware_py.config import ConfigError, load_config, load_config_dict
+from firmware_py.config import ConfigError, load_config, load_config_dict, read_config_tree
 from firmware_py.localization.intrinsics import IntrinsicsError, load_intrinsics
 from firmware_py.localization.marker_map import MarkerMapError, load_marker_map, marker_map_from_dict
 from firmware_py.paths import PathSpecError, parse_path
 from sim_harness.faults import FaultSpecError, parse_faults
 
 REPO = Path(__file__).resolve().parents[1]
-HARNESS = yaml.safe_load((REPO / "sim_harness" / "configs" / "harness.yaml").read_text())
+HARNESS = read_config_tree(str(REPO / "sim_harness" / "configs" / "harness.yaml"))
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 # YAML-shaped values: what a config or marker map could hold, however wrong

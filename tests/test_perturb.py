@@ -5,9 +5,8 @@ import copy
 import mujoco
 import numpy as np
 import pytest
-import yaml
 
-from firmware_py.config import ConfigError, load_config, load_config_dict
+from firmware_py.config import ConfigError, load_config, load_config_dict, read_config_tree
 from firmware_py.gait import GaitParams, gait_angles
 from sim_harness import model as sim
 from sim_harness import perturb as P
@@ -67,8 +66,7 @@ def test_sample_knobs_draws_inside_the_config_ranges():
 
 # -------------------------------------------------------------------------------------------- config
 def _harness_dict():
-    with open(HARNESS_YAML) as fh:
-        return yaml.safe_load(fh)
+    return read_config_tree(HARNESS_YAML)
 
 
 @pytest.mark.parametrize("key, value, expected", [

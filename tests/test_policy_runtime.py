@@ -10,7 +10,7 @@ import pytest
 import yaml
 from onnx import TensorProto, helper
 
-from firmware_py.config import load_config
+from firmware_py.config import load_config, read_config_tree
 from firmware_py.controllers.onnx_policy import OnnxPolicy, PolicyLoadError
 from firmware_py.controllers.policy_card import CARD_FORMAT
 from firmware_py.daemon.factory import policy_expectation
@@ -92,8 +92,7 @@ def run_cli(*args, timeout=60):
 
 
 def test_cli_run_with_a_bad_policy_exits_2_with_one_line(tmp_path, cfg):
-    with open(HARNESS_YAML) as f:
-        data = yaml.safe_load(f)
+    data = read_config_tree(HARNESS_YAML)
     bad = write_linear_policy(tmp_path / "p.onnx", card=card_for(cfg, gait__amplitude_rad=0.9))
     data["controller"].update(kind="policy", policy_file=bad)
     data["localization"]["intrinsics_file"] = cfg.localization.intrinsics_file

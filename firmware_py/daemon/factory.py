@@ -47,12 +47,13 @@ def build_joints(cfg: Config, port: str | None = None):
 
 
 def build_camera(cfg: Config, clock):
-    c = cfg.devices.camera
+    c, rc = cfg.devices.camera, cfg.recovery
     if c.kind == "harness":
         raise ConfigError(f"{cfg.source}: devices.camera.kind: 'harness' exists only under "
                           "`python -m sim_harness run`; use v4l2 on the robot")
     device = int(c.device) if c.device.isdigit() else c.device  # an index or a /dev/video path
-    return V4l2Camera(device, width=c.width, height=c.height, fps=c.fps, fourcc=c.fourcc, clock=clock)
+    return V4l2Camera(device, width=c.width, height=c.height, fps=c.fps, fourcc=c.fourcc, clock=clock,
+                      reconnect_backoff_s=(rc.retry_backoff_min_s, rc.retry_backoff_max_s))
 
 
 def build_devices(cfg: Config, clock, camera=None, pan_port: str | None = None,

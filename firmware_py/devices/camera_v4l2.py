@@ -4,7 +4,9 @@ A capture thread reads frames as fast as the camera delivers them and keeps only
 never works on a frame that waited in a queue. read_latest() returns each frame at most once and returns
 None (not an exception) when no new frame arrives in time: a missed frame is a normal event the loop
 handles (localisation ages), not a failure. Unplug → read() fails → the thread releases the capture and
-reopens it with exponential backoff; read_latest() keeps returning None meanwhile and `connected` is False.
+reopens it with exponential backoff (the config's recovery.retry_backoff_min_s doubling up to
+recovery.retry_backoff_max_s, as for the other devices: firmware_py/daemon/factory.py passes them);
+read_latest() keeps returning None meanwhile and `connected` is False.
 
 stamp_s is the injected clock read when read() returned: capture time plus the driver's latency, which is
 steady for a given camera and rate. (OpenCV's CAP_PROP_POS_MSEC carries the kernel's buffer timestamp, but on
@@ -38,10 +40,11 @@ def _open_v4l2(device: str | int) -> VideoCaptureLike:
 
 
 class V4l2Camera(Camera):
-    def __init__(self, device: str | int, *, width: int, height: int, fps: float, fourcc: str = "YUYV",
-                 clock: Clock = time.monotonic, failures_before_reconnect: int = 3,
-                 reconnect_backoff_s: tuple[float, float] = (0.2, 5.0),
+    def __init__(self, device: str | int, *, width: int, height: int, fps: float,
+                 reconnect_backoff_s: tuple[float, float], fourcc: str = "YUYV", clock: Clock = time.monotonic,
+                 failures_before_reconnect: int = 3,
                  capture_factory: Callable[[str | int], VideoCaptureLike] = _open_v4l2):
+        """`reconnect_backoff_s`: (first, longest) wait between reopening attempts, doubling in between."""
         if len(fourcc) != 4:
             raise ValueError(f"camera: fourcc must be 4 characters, got {fourcc!r}")
         self.device = device
