@@ -119,41 +119,49 @@ def parse_faults(spec: str | None) -> list[Fault]:
         kind = kind.strip()
         if kind not in KINDS:
             raise _fail(part, f"unknown fault kind {kind!r} (accepted: {', '.join(KINDS)})")
-        required, optional, _ = KINDS[kind]
-        accepted = ", ".join(required + optional) or "none"
-        values: dict[str, str] = {}
-        for item in (a.strip() for a in args.split(",") if a.strip()):
-            key, eq, value = item.partition("=")
-            key = key.strip()
-            if not eq or not value.strip():
-                raise _fail(part, f"{item!r}: expected key=value (keys for {kind}: {accepted})")
-            if key not in required + optional:
-                raise _fail(part, f"unknown key {key!r} for {kind} (accepted: {accepted})")
-            values[key] = value.strip()
-        missing = [k for k in required if k not in values]
-        if missing:
-            raise _fail(part, f"{kind} needs {', '.join(k + '=' for k in missing)} (keys: {accepted})")
-        kw: dict = {"kind": kind, "text": part}
-        if "t" in values:
-            kw["t0_s"], kw["t1_s"], kw["point"] = _times(part, values["t"])
-        if "rate" in values:
-            kw["rate"] = _number(part, "rate", values["rate"], 0.0, 1.0)
-        if "ms" in values:
-            kw["ms"] = _number(part, "ms", values["ms"], 0.0, 10_000.0)
-        if "id" in values:
-            kw["marker_id"] = int(_number(part, "id", values["id"], 0, 586))
-        if "bit" in values:
-            if values["bit"] not in PAN_ERROR_BITS:
-                raise _fail(part, f"bit={values['bit']!r}: expected one of {', '.join(PAN_ERROR_BITS)}")
-            kw["bit"] = values["bit"]
-        if "stage" in values:
-            if values["stage"] not in BUG_SEAMS:
-                raise _fail(part, f"stage={values['stage']!r}: expected one of {', '.join(BUG_SEAMS)}")
-            kw["stage"] = values["stage"]
+        kw: dict = {"kind": kind, "text": part, **_fault_fields(part, _key_values(part, kind, args))}
         if kind in ("camera_freeze", "marker_occlusion", "pan_timeout", "joint_bus_timeout", "overrun") and kw["point"]:
             raise _fail(part, f"{kind} needs an interval t=START-END")
         faults.append(Fault(**kw))
     return faults
+
+
+def _key_values(part: str, kind: str, args: str) -> dict[str, str]:
+    """The `key=value` items of one fault, each key one its kind accepts, every required one there."""
+    required, optional, _ = KINDS[kind]
+    accepted = ", ".join(required + optional) or "none"
+    values: dict[str, str] = {}
+    for item in (a.strip() for a in args.split(",") if a.strip()):
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not value.strip():
+            raise _fail(part, f"{item!r}: expected key=value (keys for {kind}: {accepted})")
+        if key not in required + optional:
+            raise _fail(part, f"unknown key {key!r} for {kind} (accepted: {accepted})")
+        values[key] = value.strip()
+    missing = [k for k in required if k not in values]
+    if missing:
+        raise _fail(part, f"{kind} needs {', '.join(k + '=' for k in missing)} (keys: {accepted})")
+    return values
+
+
+def _fault_fields(part: str, values: dict[str, str]) -> dict:
+    """The Fault fields of one fault's values, each checked against what it may be."""
+    kw: dict = {"point": False}
+    if "t" in values:
+        kw["t0_s"], kw["t1_s"], kw["point"] = _times(part, values["t"])
+    if "rate" in values:
+        kw["rate"] = _number(part, "rate", values["rate"], 0.0, 1.0)
+    if "ms" in values:
+        kw["ms"] = _number(part, "ms", values["ms"], 0.0, 10_000.0)
+    if "id" in values:
+        kw["marker_id"] = int(_number(part, "id", values["id"], 0, 586))
+    for key, choices in (("bit", PAN_ERROR_BITS), ("stage", BUG_SEAMS)):
+        if key in values:
+            if values[key] not in choices:
+                raise _fail(part, f"{key}={values[key]!r}: expected one of {', '.join(choices)}")
+            kw[key] = values[key]
+    return kw
 
 
 class NanController(Controller):
