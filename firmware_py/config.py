@@ -98,7 +98,9 @@ class ControllerCfg:
 @dataclass(frozen=True, kw_only=True)
 class TaskCfg:
     path: str = _f()  # e.g. line:y=0.8, sine:a=0.6,w=2.5,phi=-0.4, circle:r=2.2
-    target_distance_m: float = _f(0.1, 1000.0)  # arc length from the start's closest point to the target
+    # arc length from the start's closest point to the target; up to 100 km: a soak or a replay run drives on a
+    # target it never reaches (sim_harness/soak.py, sim_harness/localization_vs_baseline.py)
+    target_distance_m: float = _f(0.1, 100_000.0)
     goal_tolerance_m: float = _f(0.0, 5.0)
 
 

@@ -98,7 +98,7 @@ def test_a_loop_of_extends_is_one_line(tmp_path):
 
 # ------------------------------------------------------------------------------------- changes in code
 @pytest.mark.parametrize("flags, says", [
-    ({"target_distance": -3.0}, "task.target_distance_m: expected float in [0.1, 1000.0]"),
+    ({"target_distance": -3.0}, "task.target_distance_m: expected float in [0.1, "),
     ({"duration": 0.0}, "harness.duration_s: expected float in"),
     ({"start": [0.0, 1.0]}, "harness.start: expected [x_m, y_m, yaw_rad]"),
     ({"path": "spiral:r=1"}, "task.path:"),
