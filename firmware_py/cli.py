@@ -10,13 +10,21 @@ import math
 import sys
 
 from firmware_py import strict_json
-from firmware_py.cli_args import OneLineParser, bad_input, positive_float
+from firmware_py.cli_args import (
+    CAMERA_FRAMES_HELP,
+    LIVE_HELP,
+    OneLineParser,
+    bad_input,
+    live_address,
+    non_negative_int,
+    positive_float,
+)
 from firmware_py.config import ConfigError, load_config
 from firmware_py.controllers.onnx_policy import PolicyLoadError
 from firmware_py.daemon.clock import MonotonicClock
 from firmware_py.daemon.daemon import Daemon
 from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
-from firmware_py.daemon.session import open_session
+from firmware_py.daemon.session import open_session, start_live, with_logging_overrides
 from firmware_py.daemon.signals import install_stop_handlers
 from firmware_py.devices.base import DeviceError
 from firmware_py.localization.detect_cli import main as detect_main
@@ -24,6 +32,7 @@ from firmware_py.localization.intrinsics import IntrinsicsError
 from firmware_py.localization.marker_map import MarkerMapError
 from firmware_py.preflight import ExerciseSettings, as_json, format_table, run_preflight
 from firmware_py.sdnotify import Notifier
+from firmware_py.telemetry.live import LiveUnavailable
 
 _bad_input = bad_input  # the name sim_harness and older callers use
 
@@ -35,13 +44,14 @@ def _input_errors():
 
 def cmd_run(args) -> int:
     try:
-        cfg = load_config(args.config)
+        cfg = with_logging_overrides(load_config(args.config), args.live, args.camera_frames)
         controller = build_controller(cfg)
         localizer = build_localizer(cfg)
-    except _input_errors() as exc:
+        live = start_live(cfg)
+    except (*_input_errors(), LiveUnavailable) as exc:
         return _bad_input(str(exc))
     clock = MonotonicClock()
-    session = open_session(cfg, args.config, getattr(controller, "card", None), run_root=args.run_root)
+    session = open_session(cfg, args.config, getattr(controller, "card", None), run_root=args.run_root, live=live)
     notifier = Notifier.from_env()
     try:
         devices = build_devices(cfg, clock.now)
@@ -88,6 +98,8 @@ def main(argv=None) -> int:
     run.add_argument("--config", required=True, help="YAML config (firmware_py/configs/robot.yaml)")
     run.add_argument("--duration", type=positive_float, default=None, help="stop safely after this many seconds")
     run.add_argument("--run-root", default=None, help="override logging.run_root_dir")
+    run.add_argument("--live", type=live_address, metavar="HOST:PORT", help=LIVE_HELP)
+    run.add_argument("--camera-frames", type=non_negative_int, metavar="N", help=CAMERA_FRAMES_HELP)
     run.set_defaults(func=cmd_run)
     check = sub.add_parser("check", help="pre-flight: load the policy, intrinsics and marker map, open each device")
     check.add_argument("--config", required=True)

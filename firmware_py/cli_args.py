@@ -10,6 +10,8 @@ import argparse
 import math
 import sys
 
+from firmware_py.telemetry.live import parse_live_address
+
 EXIT_BAD_INPUT = 2
 
 
@@ -101,3 +103,18 @@ def float_list(count: int, what: str):
 
     parse.__name__ = what
     return parse
+
+
+def live_address(text: str) -> str:
+    """--live: HOST:PORT, :PORT or PORT (loopback), checked here so a typo is refused before anything opens."""
+    try:
+        parse_live_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+LIVE_HELP = ("serve the run's channels live over the Foxglove WebSocket protocol at HOST:PORT (:PORT = loopback; "
+             "another address lets anyone on that network watch: docs/operations.md); overrides logging.live")
+CAMERA_FRAMES_HELP = ("record every N-th camera frame as JPEG on /camera, with the tags on /camera/annotations "
+                      "(0 = off; frames around a lost fix are recorded anyway); overrides logging.camera_every_n")

@@ -27,6 +27,7 @@ from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.reward import RewardParams
 from firmware_py.schema import FieldError, describe, out_of_spec
 from firmware_py.schema import spec as _f
+from firmware_py.telemetry.live import LIVE_ADDRESS_FORMAT, parse_live_address
 from firmware_py.yaml_file import read_yaml_file
 
 
@@ -150,8 +151,21 @@ class DevicesCfg:
 class LoggingCfg:
     run_root_dir: str = _f()
     keep_runs: int = _f(1, 100000)
-    max_total_mb: float = _f(1.0, 1e7)
+    max_total_mb: float = _f(1.0, 1e7)  # every run's files together, camera frames included
     flush_period_s: float = _f(0.01, 1.0)
+    # live view over the Foxglove WebSocket protocol: "HOST:PORT" ("" = off, ":PORT" = loopback); any address
+    # but loopback lets anyone on that network watch the run (docs/operations.md)
+    live: str = _f(default="")
+    camera_every_n: int = _f(0, 100000, default=0)  # every N-th camera frame to /camera as JPEG; 0 = off
+    camera_ring_s: float = _f(0.0, 30.0, default=2.0)  # frames kept in memory, written when the fix is lost
+    camera_jpeg_quality: int = _f(10, 100, default=80)  # of the recorded frames (disk: docs/operations.md)
+
+    def __post_init__(self) -> None:
+        if self.live:
+            try:
+                parse_live_address(self.live)
+            except ValueError:
+                raise FieldError("live", LIVE_ADDRESS_FORMAT, self.live) from None
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -7,11 +7,21 @@ import sys
 
 from firmware_py import strict_json
 from firmware_py.cli import _input_errors
-from firmware_py.cli_args import OneLineParser, bad_input, float_in, float_list
+from firmware_py.cli_args import (
+    CAMERA_FRAMES_HELP,
+    LIVE_HELP,
+    OneLineParser,
+    bad_input,
+    float_in,
+    float_list,
+    live_address,
+    non_negative_int,
+)
 from firmware_py.config import HarnessCfg, TaskCfg, load_config
 from firmware_py.daemon.signals import install_stop_handlers
 from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.sdnotify import Notifier
+from firmware_py.telemetry.live import LiveUnavailable
 from sim_harness.faults import FaultSpecError
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 from sim_harness.hil import HilSpecError, parse_hil_spec
@@ -61,9 +71,11 @@ def cmd_run(args) -> int:
                              f"sections, such as sim_harness/configs/harness.yaml)")
         cfg = with_overrides(cfg, controller=args.controller, policy=args.policy,
                              path=args.path, start=args.start, duration=args.duration, faults=args.faults,
-                             target_distance=args.target_distance, perturb=args.perturb)
-        harness = Harness(cfg, config_path, args.out, True, sys.stderr, realtime=args.realtime, hil=hil)
-    except (PathSpecError, FaultSpecError, *_input_errors()) as exc:
+                             target_distance=args.target_distance, perturb=args.perturb,
+                             camera_frames=args.camera_frames)
+        harness = Harness(cfg, config_path, args.out, True, sys.stderr, realtime=args.realtime, hil=hil,
+                          live=args.live)
+    except (PathSpecError, FaultSpecError, LiveUnavailable, *_input_errors()) as exc:
         return bad_input(str(exc))
     except (ValueError, OSError) as exc:  # --hil: a port that cannot be opened, a fault on a real device
         if hil is None:
@@ -102,6 +114,8 @@ def main(argv=None) -> int:
     run.add_argument("--realtime", action="store_true", help="pace the loop at real time (soak runs)")
     run.add_argument("--hil", help="hardware in the loop: pan=PORT[,joints=PORT], the real device on PORT behind "
                      "a pass-through proxy (implies --realtime)")
+    run.add_argument("--live", type=live_address, metavar="HOST:PORT", help=LIVE_HELP)
+    run.add_argument("--camera-frames", type=non_negative_int, metavar="N", help=CAMERA_FRAMES_HELP)
     run.set_defaults(func=cmd_run)
     args = parser.parse_args(argv)
     return args.func(args)

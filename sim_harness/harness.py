@@ -25,7 +25,7 @@ from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
 from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
 from firmware_py.daemon.recorder import Recorder
-from firmware_py.daemon.session import open_session
+from firmware_py.daemon.session import open_session, start_live, with_logging_overrides
 from firmware_py.daemon.states import State
 from firmware_py.daemon.timing import TickPacer
 from firmware_py.devices.maestro import JointCalibration
@@ -74,7 +74,7 @@ class HarnessRun:
 
 
 def with_overrides(cfg: Config, controller=None, policy=None, path=None, start=None, duration=None,
-                   faults=None, target_distance=None, perturb=None) -> Config:
+                   faults=None, target_distance=None, perturb=None, camera_frames=None) -> Config:
     ctrl = cfg.controller
     if controller:
         ctrl = dataclasses.replace(ctrl, kind=controller)
@@ -88,7 +88,7 @@ def with_overrides(cfg: Config, controller=None, policy=None, path=None, start=N
                             duration_s=duration if duration is not None else h.duration_s,
                             faults=faults if faults is not None else h.faults,
                             perturb=perturb if perturb is not None else h.perturb)
-    return cfg.replace(controller=ctrl, task=task, harness=h)
+    return with_logging_overrides(cfg.replace(controller=ctrl, task=task, harness=h), camera_every_n=camera_frames)
 
 
 def maestro_board_settings(cfg: Config) -> dict:
@@ -109,17 +109,20 @@ def _sim_calibrations(cfg: Config, zero_errors_rad: np.ndarray) -> list[JointCal
 
 class Harness:
     def __init__(self, cfg: Config, config_path: str, out_dir: str | None = None, record: bool = True,
-                 log_stream=None, realtime: bool = False, hil: dict[str, str] | None = None):
+                 log_stream=None, realtime: bool = False, hil: dict[str, str] | None = None,
+                 live: str | None = None):
         """`realtime`: the loop is paced at the tick rate on the wall clock (TickPacer, as the daemon paces
         itself on the robot) and frames are rendered in a worker process, arriving with the render time as
         latency (AsyncRenderedCamera); otherwise lock-step, as fast as it goes, deterministic.
         `hil`: device name → the real device's serial port (sim_harness.hil): a pass-through proxy instead of
-        the twin, the physics following what the device reports; implies real time."""
+        the twin, the physics following what the device reports; implies real time.
+        `live`: HOST:PORT of the live view (telemetry/live.py), else the config's logging.live."""
         if cfg.harness is None:
             raise ValueError(f"{cfg.source}: a harness config needs a `harness` section")
         self.cfg = cfg
         faults = parse_faults(cfg.harness.faults)  # a bad spec fails here, before anything is opened
         self.perturb = parse_perturb(cfg.harness.perturb)  # so does a bad --perturb
+        self.live = start_live(cfg, live) if record else None  # so does a live address already taken
         hil = dict(hil or {})
         _refuse_faults_on_real_devices(faults, hil)
         self._build_physics(cfg)
@@ -182,8 +185,8 @@ class Harness:
         """(recorder, log) for the daemon: a run directory's session when recording, else a null recorder."""
         if record:
             card = getattr(controller, "card", None)
-            self.session = open_session(self.cfg, self._config_copy(config_path), card,
-                                        run_root=out_dir, stream=log_stream or sys.stderr, clock_now=self.clock.now)
+            self.session = open_session(self.cfg, self._config_copy(config_path), card, run_root=out_dir,
+                                        stream=log_stream or sys.stderr, clock_now=self.clock.now, live=self.live)
         else:
             self.session = None
             self._log = structlog.get_logger("firmware_py")
@@ -346,9 +349,9 @@ def _open_hil_proxies(cfg: Config, hil: dict[str, str], link_dir: str) -> dict:
 
 
 def run_harness(config_path: str = DEFAULT_CONFIG, out_dir: str | None = None, record: bool = True,
-                realtime: bool = False, log_stream=None, **overrides) -> HarnessRun:
+                realtime: bool = False, log_stream=None, live: str | None = None, **overrides) -> HarnessRun:
     cfg = with_overrides(load_config(config_path), **overrides)
-    return Harness(cfg, config_path, out_dir, record, log_stream, realtime).run()
+    return Harness(cfg, config_path, out_dir, record, log_stream, realtime, live=live).run()
 
 
 def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:

@@ -93,6 +93,8 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
             return None if f is None else type(f)(image=f.image, stamp_s=f.stamp_s - 0.04, frame_id=f.frame_id)
 
     class SpyLocalizer:
+        last_detections = ()  # the Localizer's attribute the daemon hands to the recorder
+
         def __init__(self):
             self.pans = []
 

@@ -155,6 +155,7 @@ class Daemon:
             return
         self.stats.frames += 1
         fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
+        self.rec.frame(frame, self.loc.last_detections, fix)  # references: encoded off the tick, if recorded
         if fix is not None:
             self.stats.fixes += 1
             self.new_fix = True

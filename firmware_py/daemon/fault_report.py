@@ -43,6 +43,9 @@ class FaultReport:
 
     def count(self, kind: str) -> None:
         self.fault_log.seen[kind] += 1
+        counted = getattr(self.rec, "counted", None)  # the recorder acts on some (a lost fix: camera frames)
+        if counted is not None:
+            counted(kind)
 
     def note(self, t_s: float, kind: str, reason: str, **detail) -> None:
         """Count a fault condition; report it (event + log line) at most once a second per kind."""

@@ -2,6 +2,7 @@
 one place for the robot (`python -m firmware_py run`) and the harness (`python -m sim_harness run`)."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import sys
@@ -17,8 +18,10 @@ from firmware_py.config import Config
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.paths import Circle, PathSpecError, parse_path
 from firmware_py.telemetry import foxglove as fox
+from firmware_py.telemetry.camera_log import CameraLog, CameraLogSettings
 from firmware_py.telemetry.eventlog import configure_logging
-from firmware_py.telemetry.rundir import RunDirectory, prune_runs
+from firmware_py.telemetry.live import LiveFeed, parse_live_address
+from firmware_py.telemetry.rundir import RunDirectory, prune_runs, runs_size_bytes
 
 
 @dataclass
@@ -28,16 +31,38 @@ class Session:
     log: object
 
     def finish(self, summary: dict) -> None:
-        """Write the summary and close the telemetry; never raises (this is the shutdown path)."""
+        """Write the summary (with the camera log's and live view's figures under `recording`, once the frames
+        still queued are written) and close the telemetry; never raises (this is the shutdown path)."""
+        self.recorder.finish_frames()
+        recording = self.recorder.stats()
+        if recording:
+            summary["recording"] = recording
         if self.run_dir is not None:
             self.run_dir.write_summary(summary)
         self.recorder.close()
 
 
+def with_logging_overrides(cfg: Config, live: str | None = None, camera_every_n: int | None = None) -> Config:
+    """The config with the --live and --camera-frames flags applied (None: the config's own value)."""
+    lg = cfg.logging
+    return cfg.replace(logging=dataclasses.replace(
+        lg, live=lg.live if live is None else live,
+        camera_every_n=lg.camera_every_n if camera_every_n is None else camera_every_n))
+
+
+def start_live(cfg: Config, address: str | None = None) -> LiveFeed | None:
+    """The live view at `address` (the --live flag), else at `logging.live`; None when neither asks for one.
+    LiveUnavailable (one line) when it cannot start: foxglove-sdk missing, the address taken."""
+    text = address or cfg.logging.live
+    return LiveFeed(parse_live_address(text)) if text else None
+
+
 def open_session(cfg: Config, config_path: str, policy_card: dict | None = None, run_root: str | None = None,
-                 stream=sys.stdout, clock_now: Callable[[], float] = time.monotonic) -> Session:
+                 stream=sys.stdout, clock_now: Callable[[], float] = time.monotonic,
+                 live: LiveFeed | None = None) -> Session:
     """Create the run directory; if that fails the run goes on without files, after one warning.
-    `clock_now`: the loop's injected clock (telemetry times are wall-clock instants derived from it)."""
+    `clock_now`: the loop's injected clock (telemetry times are wall-clock instants derived from it);
+    `live`: the live view (start_live), fed every message the run's telemetry writes."""
     root = run_root or cfg.logging.run_root_dir
     try:
         run_dir = RunDirectory.create(root, config_path=config_path, policy_card=policy_card)
@@ -45,8 +70,8 @@ def open_session(cfg: Config, config_path: str, policy_card: dict | None = None,
         configure_logging(None, stream=stream)
         log = structlog.get_logger("firmware_py")
         log.warning("run_directory_unavailable", root=str(root), error=str(exc),
-                    consequence="control runs, nothing is recorded")
-        return Session(None, Recorder(None), log)
+                    consequence="control runs, nothing is recorded (nor served live)")
+        return Session(None, Recorder(None, live=live), log)
     configure_logging(run_dir.path, stream=stream)
     log = structlog.get_logger("firmware_py")
     try:
@@ -58,9 +83,25 @@ def open_session(cfg: Config, config_path: str, policy_card: dict | None = None,
         log.warning("prune_failed", error=str(exc))
     writer = run_dir.open_telemetry(flush_period_s=cfg.logging.flush_period_s, clock_now=clock_now,
                                     metadata=run_metadata(config_path, policy_card))
+    if live is not None:
+        writer.add_tap(live)
     write_path_scene(writer, cfg, clock_now())
     log.info("run_started", run_dir=str(run_dir.path), config=config_path)
-    return Session(run_dir, Recorder(writer, cfg.robot.camera_height_m, cfg.robot.camera_ahead_of_pan_axis_m), log)
+    camera = open_camera_log(cfg, writer, root, run_dir)
+    return Session(run_dir, Recorder(writer, cfg.robot.camera_height_m, cfg.robot.camera_ahead_of_pan_axis_m,
+                                     camera=camera, live=live), log)
+
+
+def open_camera_log(cfg: Config, writer, root, run_dir: RunDirectory) -> CameraLog | None:
+    """The camera frame log (logging.camera_*), or None when neither every-N frames nor the ring is on. Its
+    byte limit is logging.max_total_mb less what the other runs under `root` hold."""
+    lg = cfg.logging
+    if lg.camera_every_n == 0 and lg.camera_ring_s == 0.0:
+        return None
+    others_bytes = runs_size_bytes(root, exclude=run_dir.path)
+    return CameraLog(writer, CameraLogSettings(
+        every_n=lg.camera_every_n, ring_s=lg.camera_ring_s, fps=cfg.devices.camera.fps,
+        jpeg_quality=lg.camera_jpeg_quality, limit_bytes=lg.max_total_mb * 1e6 - others_bytes))
 
 
 def run_metadata(config_path: str, policy_card: dict | None) -> dict[str, str]:

@@ -1,7 +1,9 @@
 """Messages in Foxglove's well-known schemas, so a run opens in Foxglove with the robot in the 3D panel and no
 set-up: /tf (foxglove.FrameTransforms: world → head, head → camera with the pan angle), /head_pose (the
-estimate; the harness adds /truth_pose) as foxglove.PoseInFrame, and /path, the desired path, as a
-foxglove.SceneUpdate line strip written once at the start.
+estimate; the harness adds /truth_pose) as foxglove.PoseInFrame, /path, the desired path, as a
+foxglove.SceneUpdate line strip written once at the start, and, when camera frames are recorded
+(telemetry/camera_log.py), /camera (foxglove.CompressedImage, JPEG) with /camera/annotations
+(foxglove.ImageAnnotations: each detected tag's outline and id).
 
 Frames: `world` (x, y on the floor, z up), `head` (the head module on the floor plane: x forward, yaw from
 the head pose), `camera` (the optical centre, turned by the pan angle about z and lifted to the camera
@@ -10,7 +12,9 @@ of Foxglove's own schema files (github.com/foxglove/schemas, JSON flavour) that 
 """
 from __future__ import annotations
 
+import base64
 import math
+from dataclasses import dataclass
 
 _NUM = {"type": "number"}
 _TIME = {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0},
@@ -54,12 +58,34 @@ SCENE_UPDATE_SCHEMA = {
     },
 }
 
+COMPRESSED_IMAGE_SCHEMA = {
+    "title": "foxglove.CompressedImage", "type": "object",
+    "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                   "data": {"type": "string", "contentEncoding": "base64"},
+                   "format": {"type": "string", "description": "jpeg"}},
+}
+_POINT2 = {"type": "object", "properties": {"x": _NUM, "y": _NUM}}
+_POINTS_ANNOTATION = {"type": "object", "properties": {
+    "timestamp": _TIME, "type": {"type": "integer", "description": "1 POINTS, 2 LINE_LOOP, 3 LINE_STRIP, 4 LINE_LIST"},
+    "points": {"type": "array", "items": _POINT2}, "outline_color": _COLOR,
+    "outline_colors": {"type": "array", "items": _COLOR}, "fill_color": _COLOR, "thickness": _NUM}}
+_TEXT_ANNOTATION = {"type": "object", "properties": {
+    "timestamp": _TIME, "position": _POINT2, "text": {"type": "string"}, "font_size": _NUM,
+    "text_color": _COLOR, "background_color": _COLOR}}
+IMAGE_ANNOTATIONS_SCHEMA = {
+    "title": "foxglove.ImageAnnotations", "type": "object",
+    "properties": {"timestamp": _TIME, "circles": _EMPTY_LIST, "points": {"type": "array", "items": _POINTS_ANNOTATION},
+                   "texts": {"type": "array", "items": _TEXT_ANNOTATION}},
+}
+
 # topic → (schema name, schema); registered by TelemetryWriter beside the snake.* topics
 FOXGLOVE_TOPICS = {
     "/tf": ("foxglove.FrameTransforms", FRAME_TRANSFORMS_SCHEMA),
     "/head_pose": ("foxglove.PoseInFrame", POSE_IN_FRAME_SCHEMA),
     "/truth_pose": ("foxglove.PoseInFrame", POSE_IN_FRAME_SCHEMA),
     "/path": ("foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA),
+    "/camera": ("foxglove.CompressedImage", COMPRESSED_IMAGE_SCHEMA),
+    "/camera/annotations": ("foxglove.ImageAnnotations", IMAGE_ANNOTATIONS_SCHEMA),
 }
 
 
@@ -124,3 +150,47 @@ def tick_pan_rad(tick: dict) -> float | None:
         if isinstance(v, (int, float)) and math.isfinite(v):
             return float(v)
     return None
+
+
+def compressed_image(wall_ns: int, jpeg: bytes, frame_id: str = "camera") -> dict:
+    """A /camera message: the JPEG's bytes base64-encoded, as Foxglove's JSON encoding carries `bytes`."""
+    return {"timestamp": stamp(wall_ns), "frame_id": frame_id, "data": base64.b64encode(jpeg).decode("ascii"),
+            "format": "jpeg"}
+
+
+# tag outline colours: the marker the pan follows, the others the pose was solved from, tags detected but unused
+PAN_TAG_RGBA = (1.0, 0.55, 0.0, 1.0)
+POSE_TAG_RGBA = (0.1, 0.8, 0.2, 1.0)
+OTHER_TAG_RGBA = (0.9, 0.1, 0.1, 1.0)
+
+
+@dataclass(frozen=True)
+class TagOutline:
+    """One detected tag as /camera/annotations draws it: corners in the OpenCV convention (pixel centres
+    at integers, the detector's), its id, and its part in the fix ("pan", "pose" or "unused")."""
+    tag_id: int
+    corners_px: tuple[tuple[float, float], ...]
+    role: str
+
+
+def _rgba(c: tuple[float, float, float, float]) -> dict:
+    return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
+
+
+_ROLE_RGBA = {"pan": PAN_TAG_RGBA, "pose": POSE_TAG_RGBA, "unused": OTHER_TAG_RGBA}
+
+
+def tag_annotations(wall_ns: int, tags: list[TagOutline]) -> dict:
+    """A /camera/annotations message: each tag a closed outline of its 4 corners and a label. Foxglove's
+    image coordinates put the origin at the top-left corner of the top-left pixel, OpenCV's at its centre:
+    hence the half pixel."""
+    ts, clear = stamp(wall_ns), _rgba((0.0, 0.0, 0.0, 0.0))
+    points, texts = [], []
+    for tag in tags:
+        color = _rgba(_ROLE_RGBA.get(tag.role, OTHER_TAG_RGBA))
+        corners = [{"x": float(u) + 0.5, "y": float(v) + 0.5} for u, v in tag.corners_px]
+        points.append({"timestamp": ts, "type": 2, "points": corners, "outline_color": color,
+                       "outline_colors": [], "fill_color": clear, "thickness": 2.0})
+        texts.append({"timestamp": ts, "position": corners[0], "text": f"{tag.tag_id} {tag.role}",
+                      "font_size": 14.0, "text_color": color, "background_color": _rgba((0.0, 0.0, 0.0, 0.6))})
+    return {"timestamp": ts, "circles": [], "points": points, "texts": texts}

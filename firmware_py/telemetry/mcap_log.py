@@ -32,7 +32,7 @@ import weakref
 from collections import deque
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Self
+from typing import Any, Protocol, Self
 
 import structlog
 from mcap.exceptions import McapError
@@ -40,8 +40,8 @@ from mcap.records import Channel, DataEnd, Footer, Message, Metadata
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap.writer import CompressionType, Writer
 
-from .foxglove import FOXGLOVE_TOPICS
-from .schemas import GENERIC_SCHEMA, TOPIC_SCHEMAS
+from .schemas import TOPIC_SCHEMAS
+from .topics import MESSAGE_ENCODING, SCHEMA_ENCODING, channel_schema, schema_bytes
 
 RUN_METADATA = "run"  # the Metadata record with the start time, commit, config hash and policy card
 
@@ -108,6 +108,11 @@ class _MemorySink:
         return data
 
 
+class MessageTap(Protocol):
+    def offer(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        """Called in the writer's caller's thread (the tick): must only queue, never block or raise."""
+
+
 def _open_raw(path: str):
     return open(path, "wb", buffering=0)
 
@@ -146,6 +151,7 @@ class TelemetryWriter:
         self.bytes_written = 0
         self.messages = 0
         self._warned: set[str] = set()
+        self._taps: list[MessageTap] = []
         self._start_mcap(compression, clock_now, metadata)
         try:
             self._file = opener(self.path)
@@ -178,16 +184,25 @@ class TelemetryWriter:
     def degraded(self) -> bool:
         return self._degraded
 
+    def add_tap(self, tap: MessageTap) -> None:
+        """Hand every message written from now on to `tap` too (the live view), encoded once for both."""
+        self._taps.append(tap)
+
     def write(self, topic: str, t_s: float, msg: dict) -> bool:
         """Queue one message; False if it was dropped (degraded/closed/unencodable). Never raises.
-        The message is encoded here, so the caller may reuse or mutate `msg` afterwards."""
-        if self._degraded or self._closed:
+        The message is encoded here, so the caller may reuse or mutate `msg` afterwards. A tap still gets it
+        after a disk failure: the live view outlives a full SD card."""
+        if self._closed or (self._degraded and not self._taps):
             return False
         try:
             data = encode(msg)
             ns = self.wall_ns(t_s)
         except Exception as exc:  # noqa: BLE001 - a bad payload must not take the loop down; drop it, say so once
             self._warn_once("encode", "telemetry message dropped", topic=topic, error=repr(exc))
+            return False
+        for tap in self._taps:
+            tap.offer(topic, ns, data)
+        if self._degraded:
             return False
         self._queue.append((topic, ns, data))
         self.messages += 1
@@ -203,10 +218,9 @@ class TelemetryWriter:
 
     # ---- flushing -----------------------------------------------------------------------------------
     def _channel(self, topic: str) -> int:
-        generic = (topic.strip("/").replace("/", ".") or "topic", GENERIC_SCHEMA)
-        name, schema = TOPIC_SCHEMAS.get(topic) or FOXGLOVE_TOPICS.get(topic) or generic
-        sid = self._mcap.register_schema(name, "jsonschema", json.dumps(schema).encode())
-        ch = self._mcap.register_channel(topic, "json", sid)
+        name, schema = channel_schema(topic)
+        sid = self._mcap.register_schema(name, SCHEMA_ENCODING, schema_bytes(schema))
+        ch = self._mcap.register_channel(topic, MESSAGE_ENCODING, sid)
         self._channels[topic] = ch
         self._seq[ch] = 0
         return ch

@@ -174,6 +174,12 @@ def _size(p: Path) -> int:
     return total
 
 
+def runs_size_bytes(root_dir: str | os.PathLike, exclude: str | os.PathLike | None = None) -> int:
+    """Bytes the run directories under root hold, `exclude` (the current run) left out."""
+    skip = Path(exclude).resolve() if exclude is not None else None
+    return sum(_size(p) for p in list_runs(root_dir) if p.resolve() != skip)
+
+
 def prune_runs(root_dir: str | os.PathLike, keep_count: int | None = None, max_total_mb: float | None = None,
                current: str | os.PathLike | RunDirectory | None = None) -> list[Path]:
     """Delete the oldest runs until at most keep_count remain and all runs total ≤ max_total_mb.
