@@ -69,11 +69,15 @@ def open_session(cfg: Config, config_path: str, policy_card: dict | None = None,
     except OSError as exc:
         configure_logging(None, stream=stream)
         log = structlog.get_logger("firmware_py")
+        if live is not None:
+            live.announce()
         log.warning("run_directory_unavailable", root=str(root), error=str(exc),
                     consequence="control runs, nothing is recorded (nor served live)")
         return Session(None, Recorder(None, live=live), log)
     configure_logging(run_dir.path, stream=stream)
     log = structlog.get_logger("firmware_py")
+    if live is not None:
+        live.announce()
     try:
         removed = prune_runs(root, keep_count=cfg.logging.keep_runs, max_total_mb=cfg.logging.max_total_mb,
                              current=run_dir.path)

@@ -101,7 +101,6 @@ class LiveFeed:
             self._channel(topic)
         self._thread = threading.Thread(target=self._run, name="telemetry-live", daemon=True)
         self._thread.start()
-        self._announce()
 
     @property
     def port(self) -> int:
@@ -146,7 +145,8 @@ class LiveFeed:
         self._channels[topic] = ch
         return ch
 
-    def _announce(self) -> None:
+    def announce(self) -> None:
+        """Log where it serves (and a warning when off loopback): called once the run's logging is set up."""
         _log.info("live_view_serving", url=self.url, subprotocol=SUBPROTOCOL)
         if not self.address.is_loopback:
             _log.warning("live view reachable from the network: anyone who can reach it sees the run's "
