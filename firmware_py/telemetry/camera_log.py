@@ -84,7 +84,9 @@ class CameraLog:
         self._after_frames = math.ceil(settings.ring_frames / 2)
         self._after_left = 0
         self._seen = 0
-        self._queue: queue.Queue[_Shot | None] = queue.Queue(maxsize=settings.ring_frames + _QUEUE_SLACK)
+        # room for a whole ring and a second of frames: an encoder that far behind drops, never queues more
+        size = settings.ring_frames + math.ceil(settings.fps) + _QUEUE_SLACK
+        self._queue: queue.Queue[_Shot | None] = queue.Queue(maxsize=size)
         self._warned_budget = False
         self._thread = threading.Thread(target=self._run, name="telemetry-camera", daemon=True)
         self._thread.start()
