@@ -154,3 +154,20 @@ def test_frames_stop_at_the_byte_limit_and_the_loop_messages_go_on(tmp_path):
     assert 0 < s.written < 40 and s.dropped_budget > 0 and s.written + s.dropped_budget + s.dropped_busy == 40
     assert (tmp_path / "t.mcap").stat().st_size < 200_000 + writer.bytes_written // 4
     assert len(read_telemetry(tmp_path / "t.mcap", "/tick")) == 40
+
+
+def test_make_analyze_shows_the_frames_around_each_lost_fix(fix_lost, every_3rd, tmp_path):
+    import matplotlib.image as mpimg
+
+    from sim_harness.analysis import analyze
+
+    run, _ = fix_lost
+    res = analyze.analyze(run.run_dir, tmp_path / "lost")
+    assert "lost_fix_frames.png" in res["figures"]
+    (episode,) = res["lost_fix_episodes"]  # fix_stale then fix_lost: one loss, one row
+    assert episode["kinds"] == ["fix_stale", "fix_lost"] and episode["frames"] == \
+        run.summary["recording"]["camera_frames_written"]
+    sheet = mpimg.imread(tmp_path / "lost" / "lost_fix_frames.png")[..., :3]
+    assert sheet.shape[1] > 1000 and sheet.std() > 0.05  # frames, not a blank page
+    clean = analyze.analyze(every_3rd[0].run_dir, tmp_path / "clean")
+    assert "lost_fix_frames.png" not in clean["figures"] and clean["lost_fix_episodes"] == []

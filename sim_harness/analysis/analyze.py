@@ -11,6 +11,8 @@ RUN_DIR/analysis/):
   timeseries.png  cross-track error (true, estimated), head joint φ¹ and φ_o, pan (command, measured,
                   true), marker detections and fix age; state transitions (/event) marked
   timing.png      tick compute time over time and its histogram, deadline misses
+  lost_fix_frames.png  (when the run recorded camera frames around a lost fix) a contact sheet of them,
+                  one row per loss, the tags outlined
   summary.json    the harness summary's figures (sim_harness.metrics.run_summary), timing
                   p50/p99/max, frames, fixes, state transitions
 
@@ -32,8 +34,9 @@ from firmware_py import strict_json
 from firmware_py.cli_args import OneLineParser, positive_float
 from firmware_py.config import ConfigError
 from firmware_py.paths import PathSpecError, parse_path
+from sim_harness.analysis.contact_sheet import write_contact_sheet
 from sim_harness.analysis.load import MissingFieldError, NotARunError, load_run, number
-from sim_harness.analysis.plots import FIGURES, write_plots
+from sim_harness.analysis.plots import FIGURES, pyplot, write_plots
 from sim_harness.analysis.summary import summarize
 
 __all__ = ["FIGURES", "analyze", "main"]
@@ -48,6 +51,9 @@ def analyze(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None
     out = Path(out_dir) if out_dir is not None else run.path / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     written = write_plots(res, analysis, run.config, out) if plots else []
+    if plots:  # the camera frames around each lost fix, when the run recorded any
+        sheet, res["lost_fix_episodes"] = write_contact_sheet(run, out, pyplot())
+        written += [sheet] if sheet is not None else []
     res["figures"] = [p.name for p in written]
     (out / "summary.json").write_text(strict_json.dumps(res, indent=2, default=str) + "\n")
     res["out_dir"] = str(out)

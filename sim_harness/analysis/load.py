@@ -35,6 +35,7 @@ class Run:
     config: Config
     ticks: list[dict] = field(default_factory=list)
     events: list[dict] = field(default_factory=list)
+    faults: list[dict] = field(default_factory=list)  # /fault: device faults, recoveries, fix_stale, ...
     truth: list[dict] = field(default_factory=list)
     telemetry_complete: bool = False  # the file ends with the MCAP footer magic (writer closed normally)
     recorded_summary: dict | None = None
@@ -77,6 +78,8 @@ def load_run(path: str | os.PathLike) -> Run:
             run.ticks.append(msg)
         elif topic == "/event":
             run.events.append(msg)
+        elif topic == "/fault":
+            run.faults.append(msg)
         elif topic == "/truth":
             run.truth.append(msg)
     run.telemetry_complete = _ends_with_mcap_magic(tel)
