@@ -17,7 +17,7 @@ ROBOT ?=
 RUN ?= $(RUN_ROOT)/latest
 comma := ,
 
-.PHONY: install test test-all sim hil train train-all sweep evaluate robustness bench soak calibrate logs analyze install-service lint clean
+.PHONY: install test test-all sim hil train train-all sweep evaluate robustness bench soak calibrate logs analyze install-service lint clean tensorboard
 
 install: $(STAMP)
 	@command -v rsync >/dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends rsync) || echo "warning: rsync not installed; make logs will copy over plain ssh instead"
@@ -106,6 +106,13 @@ sweep: install
 train-all: sweep  ## the sweep, the best seed of each method shipped (chosen on the suite), then the report
 	$(PY) -m policies.ship --sweep $(SWEEP)/shipped --randomised $(SWEEP)/randomised
 	$(MAKE) evaluate
+
+# make tensorboard: the training curves of every run under RUNS (policies.train writes tb/ in each run folder;
+# each sweep trial is one). Loopback only; TB_PORT=6006. From a laptop: ssh -L 6006:localhost:6006 host.
+RUNS ?= policies/runs
+TB_PORT ?= 6006
+tensorboard: install
+	$(VENV)/bin/tensorboard --logdir "$(RUNS)" --host 127.0.0.1 --port $(TB_PORT)
 
 CURVE_RUNS = $(if $(wildcard $(SWEEP)/shipped),--runs $(SWEEP)/shipped) \
 	$(if $(wildcard $(SWEEP)/paper),--runs "$(SWEEP)/paper=paper reward") \

@@ -6,7 +6,8 @@
 
 Each `--set SECTION.KEY=VALUE` is a config override for every trial (policies.train --set); `V1|V2|…` makes
 it a grid axis, and the settings are the product of the axes. Every trial is a policies.train run with its
-own run directory DIR/runs/<method>_s<seed>[_<setting>] (run.json, episodes.csv, checkpoints, policy.onnx),
+own run directory DIR/runs/<method>_s<seed>[_<setting>] (run.json, episodes.csv, checkpoints, policy.onnx, tb/:
+its TensorBoard curves, with the trial's final return and steps to 90 % as sweep/*),
 so policies.curves, policies.evaluate and policies.report take it as they take a single run. A trial that
 finds its run already complete is not trained again; an interrupted one resumes from its last checkpoint.
 
@@ -41,6 +42,7 @@ from policies.cli_checks import (
 )
 from policies.common import METHODS, REPO_DIR, OverrideError, load_harness_config, with_overrides
 from policies.curves import learning_figures, read_episodes
+from policies.tb_log import log_figures
 
 RESULT_FIELDS = ["method", "seed", "setting", "timesteps", "final_return", "steps_to_90pct", "wall_s", "run_dir"]
 
@@ -104,6 +106,8 @@ def run_trial(spec: dict) -> dict:
         done = read_json(summary_path, "the summary.json policies.train writes")
     steps, returns = read_episodes(os.path.join(out, "episodes.csv"))
     fig = learning_figures(steps, returns) if steps.size else {}
+    log_figures(out, {"final_return": fig.get("final_return"), "steps_to_90pct": fig.get("steps_to_90pct_final")},
+                step=done.get("timesteps") or 0, prefix="sweep")  # beside the trial's own curves in tb/
     return {"method": spec["method"], "seed": spec["seed"], "setting": " ".join(spec["overrides"]),
             "timesteps": done.get("timesteps"), "final_return": fig.get("final_return"),
             "steps_to_90pct": fig.get("steps_to_90pct_final"), "wall_s": done.get("wall_s_total"),

@@ -11,6 +11,7 @@ git-ignored) holds everything of a run:
     episodes.csv         one row per finished training episode: timesteps, return, length, success, wall time
     checkpoints/         step_<N>.zip (PPO) + step_<N>_vecnormalize.pkl, every --checkpoint-every steps
     model.zip, vecnormalize.pkl, policy.onnx (+ policy.json, its model card)   at the end
+    tb/                  TensorBoard event files: PPO diagnostics, reward terms per episode (policies/tb_log.py)
     summary.json         timesteps, wall time, training steps per second
 """
 from __future__ import annotations
@@ -58,6 +59,7 @@ from policies.common import (
     with_overrides,
 )
 from policies.export import export_run
+from policies.tb_log import attach_tensorboard
 from sim_harness.envs.snake_env import DEFAULT_CONFIG
 
 # PPO hyperparameters (the paper gives only the network: three tanh hidden layers [64, 32, 32]).
@@ -451,8 +453,9 @@ def main(argv=None) -> dict:
     t0 = time.time()
     prior_wall = prior_wall_time(episodes_csv) if resume else 0.0
     episodes = EpisodeLog(episodes_csv, t0 - prior_wall)
+    reward_terms = attach_tensorboard(model, out, resumed=bool(resume))  # PPO diagnostics and reward terms: tb/
     callbacks = CallbackList([episodes, Checkpoint(ckpt_dir, args.checkpoint_every),
-                              Progress(args.timesteps, episodes)])
+                              Progress(args.timesteps, episodes), reward_terms])
     remaining = max(0, args.timesteps - done_steps)
     model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not resume)
     wall = time.time() - t0

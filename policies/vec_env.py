@@ -1,18 +1,24 @@
 """The batched snake env (sim_harness.envs.vector_env) as a stable-baselines3 VecEnv.
 
 What it adds to the Gymnasium vector env: SB3's list of per-env info dicts (with `terminal_observation` and
-`TimeLimit.truncated`), actions in PPO's [−1, 1] scale (the ONNX export undoes it, as RescaleAction did),
+`TimeLimit.truncated`, and each step's reward terms), actions in PPO's [−1, 1] scale (the ONNX export undoes it, as RescaleAction did),
 and the choice to treat reaching the target as a time-limit truncation for the learner (`goal_bootstrap`):
 with the paper's reward r_p pays every step on the path, so a terminal target would take the rest of that
 stream away from the state before it, and PPO learned to avoid the target (docs/training.md).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from firmware_py.reward import RewardTerms
 from sim_harness.envs.vector_env import BatchedSnakeEnv
+
+# the reward's terms (firmware_py.reward.RewardTerms' fields, the envs' info keys), passed on in every info
+REWARD_TERMS = tuple(f.name for f in dataclasses.fields(RewardTerms))
 
 
 class SB3BatchedEnv(VecEnv):
@@ -45,7 +51,8 @@ class SB3BatchedEnv(VecEnv):
             truncated = truncated | (terminated & success)
             terminated = terminated & ~success
         done = terminated | truncated
-        infos = [{"is_success": bool(success[i])} for i in range(self.num_envs)]
+        terms = np.column_stack([info[k] for k in REWARD_TERMS]).tolist()  # for the TensorBoard log
+        infos = [{"is_success": bool(success[i]), **dict(zip(REWARD_TERMS, terms[i]))} for i in range(self.num_envs)]
         for i in np.flatnonzero(done):
             infos[i]["terminal_observation"] = info["final_obs"][i]
             infos[i]["TimeLimit.truncated"] = bool(truncated[i])
