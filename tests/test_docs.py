@@ -42,6 +42,7 @@ PACKAGES = ("firmware_py", "sim_harness", "policies", "calibration")
 IMPORTED = ("firmware_py", "calibration")  # light enough to import; the others are read with ast
 ROOTS = PACKAGES + ("systemd", "tools", "docs", "tests", ".ci")
 GENERATED = ("runs", "build", "logs", ".venv")  # written by runs, builds, `make logs`, `make install`
+GENERATED_DEEPER = ("policies/runs",)  # training runs (git-ignored): policies.train's default --out
 CONFIG_SECTIONS = ("robot", "gait", "rates", "localization", "pan", "controller", "task", "observation",
                    "reward", "startup", "devices", "logging", "recovery", "sim", "harness")
 FILE_EXT = r"(?:py|md|yaml|yml|json|jsonl|csv|png|pdf|onnx|mcap|zip|pkl|toml|xml|sh|service|sysusers|example|txt|jpg)"
@@ -53,7 +54,8 @@ RUN_ARTEFACTS = {
     ".summary.json.tmp",  # its temporary
     "run.json", "episodes.csv", "model.zip", "vecnormalize.pkl", "_vecnormalize.pkl",  # a training run
     "policy.onnx", "policy.json",  # a training run's export
-    "trajectory.png", "timeseries.png", "timing.png",  # make analyze
+    "trajectory.png", "timeseries.png", "timing.png", "lost_fix_frames.png",  # make analyze
+    "tb/",  # a training run's TensorBoard folder
     "left15.jpg",  # one of the external chessboard photographs (/work/shared/external/chessboard-9x6/)
 }
 
@@ -375,7 +377,8 @@ def path_refs(ref: Ref) -> list[tuple[str, str | None, str | None]]:
 
 def skip_path(path: str) -> bool:
     first = path.split("/")[0]
-    return first in GENERATED or is_placeholder(path) or path.startswith((".", "*"))
+    deeper = any(path == g or path.startswith(g + "/") for g in GENERATED_DEEPER)
+    return first in GENERATED or deeper or is_placeholder(path) or path.startswith((".", "*"))
 
 
 def check_path(path: str, attr: str | None, kind: str) -> str | None:
@@ -388,7 +391,7 @@ def check_path(path: str, attr: str | None, kind: str) -> str | None:
         if kind == "root":
             found = exists_in_repo(p)
         elif kind == "rel":
-            found = exists_anywhere(p)
+            found = exists_anywhere(p) or p in RUN_ARTEFACTS
         else:
             found = exists_anywhere(p) or p in RUN_ARTEFACTS
         if not found:
@@ -462,6 +465,8 @@ def test_files_mentioned_in_plain_text_exist():
             for m in re.finditer(r"(?<![\w/.-])((?:docs|firmware_py|sim_harness|policies|calibration|tools|systemd|tests)"
                                  r"/[\w./*-]*\w|[A-Za-z_]+\.md)\b", line):
                 path = m.group(1)
+                if any(path == g or path.startswith(g + "/") for g in GENERATED_DEEPER):
+                    continue  # training runs: written by policies.train, not in the repository
                 if "*" in path:
                     if not glob.glob(str(REPO / path)):
                         bad.append(f"{doc}:{i}: {path}")
