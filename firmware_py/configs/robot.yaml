@@ -101,8 +101,12 @@ devices:
 logging:
   run_root_dir: /var/lib/snake-controller/runs
   keep_runs: 200
-  max_total_mb: 2000
+  max_total_mb: 2000             # all runs together, camera frames included
   flush_period_s: 0.5
+  live: ""                       # live view at HOST:PORT (":8765" = loopback; docs/operations.md); "" = off
+  camera_every_n: 0              # every N-th camera frame to /camera as JPEG; 0 = off (a lost fix's frames: always)
+  camera_ring_s: 2.0             # frames held in memory for a lost fix (640×480 at 30 fps: 55 MB); 0 = none
+  camera_jpeg_quality: 80
 
 recovery:                        # device and loop faults: what the daemon does, docs/faults.md
   retry_backoff_min_s: 0.1       # a failed device is retried this long after the failure...
