@@ -161,3 +161,23 @@ def test_without_foxglove_sdk_the_daemon_refuses_live_in_one_line(tmp_path):
     assert out.stderr.strip().splitlines() == [out.stderr.strip()]
     assert "foxglove-sdk" in out.stderr and "--live" in out.stderr
     assert not (tmp_path / "runs").exists()  # refused before anything was opened or written
+
+
+def test_the_address_forms_and_a_bad_config_value():
+    from firmware_py.config import ConfigError, load_config_dict
+    from firmware_py.telemetry.live import parse_live_address
+
+    assert parse_live_address(":8765") == parse_live_address("8765") == parse_live_address("127.0.0.1:8765")
+    assert parse_live_address(":8765").is_loopback and parse_live_address("[::1]:9000").is_loopback
+    assert not parse_live_address("0.0.0.0:8765").is_loopback and not parse_live_address("snake.local:1").is_loopback
+    assert str(parse_live_address("[::]:8765")) == "[::]:8765"
+    for bad in ("", "host:", "host:port", "1.2.3.4:65536", "a b:80"):
+        with pytest.raises(ValueError, match="HOST:PORT"):
+            parse_live_address(bad)
+    import yaml
+
+    data = yaml.safe_load((REPO / "firmware_py" / "configs" / "robot.yaml").read_text())
+    data["logging"]["live"] = "robot:port"
+    with pytest.raises(ConfigError) as exc:
+        load_config_dict(data, "robot.yaml", require_files=False)
+    assert str(exc.value).startswith("robot.yaml: logging.live: expected HOST:PORT") and "\n" not in str(exc.value)
