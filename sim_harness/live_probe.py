@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from websockets.asyncio.client import connect
 
 from firmware_py import strict_json
-from firmware_py.cli_args import OneLineParser, positive_float
+from firmware_py.cli_args import OneLineParser, non_negative_int, positive_float
 from firmware_py.telemetry import read_telemetry
 from firmware_py.telemetry.live import SUBPROTOCOL
 
@@ -141,20 +141,20 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def harness_command(port: int | None, duration_s: float, out_dir: str) -> list[str]:
+def harness_command(port: int | None, duration_s: float, out_dir: str, camera_frames: int = 0) -> list[str]:
     live = ["--live", f"127.0.0.1:{port}"] if port is not None else []
     return [sys.executable, "-m", "sim_harness", "run", "--realtime", *live, "--controller", "los",
             "--path", "circle:r=2", "--start=-0.25,2.0,3.1416", "--target-distance", "1000",
-            "--duration", str(duration_s), "--out", out_dir, "--json"]
+            "--duration", str(duration_s), "--camera-frames", str(camera_frames), "--out", out_dir, "--json"]
 
 
 CLIENTS = ("none", "reading", "reading + stalled")  # "none": the same run without --live, the baseline
 
 
-async def probe_run(duration_s: float, clients: str, out_dir: str) -> dict:
+async def probe_run(duration_s: float, clients: str, out_dir: str, camera_frames: int = 0) -> dict:
     """One real-time run: without the live view, with a reading client, or with a stalled one beside it."""
     port = free_port() if clients != "none" else None
-    command = harness_command(port, duration_s, out_dir)
+    command = harness_command(port, duration_s, out_dir, camera_frames)
     proc = await asyncio.create_subprocess_exec(*command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     url = f"ws://127.0.0.1:{port}"
     stop = asyncio.Event()
@@ -190,17 +190,19 @@ def meets_target(row: dict) -> bool:
 def main(argv=None) -> int:
     p = OneLineParser(prog="python -m sim_harness.live_probe", description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=positive_float, default=60.0, help="real seconds per run (default 60)")
+    p.add_argument("--camera-frames", type=non_negative_int, default=0, metavar="N",
+                   help="record (and serve) every N-th camera frame in every run, the baseline included")
     p.add_argument("--json", default="build/live_probe.json", help="where to write the figures")
     args = p.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory(prefix="live-probe-") as out_dir:
         for clients in CLIENTS:
             print(f"real-time run of {args.duration:g} s, live clients: {clients} …", file=sys.stderr, flush=True)
-            rows.append(asyncio.run(probe_run(args.duration, clients, out_dir)))
+            rows.append(asyncio.run(probe_run(args.duration, clients, out_dir, args.camera_frames)))
     os.makedirs(os.path.dirname(args.json) or ".", exist_ok=True)
     with open(args.json, "w") as fh:
-        strict_json.dump({"duration_s": args.duration, "runs": rows, "load_avg_1m": os.getloadavg()[0]}, fh,
-                         indent=2)
+        strict_json.dump({"duration_s": args.duration, "camera_frames": args.camera_frames, "runs": rows,
+                          "load_avg_1m": os.getloadavg()[0]}, fh, indent=2)
     for row in rows:
         print("  " + "  ".join(f"{k}={v}" for k, v in row.items()))
     ok = all(meets_target(r) for r in rows)
