@@ -75,6 +75,7 @@ class LiveStats:
     dropped: int = 0  # queue full: the feed thread fell this far behind
     sent: int = 0  # handed to the SDK (which sends them to every subscribed client)
     subscriptions: int = 0  # client subscriptions so far, over the run
+    failed: int = 0  # drains the SDK raised in (the first is logged)
 
 
 class LiveFeed:
@@ -135,8 +136,11 @@ class LiveFeed:
                 self.stats.sent += 1
                 if topic in LATCHED_TOPICS:
                     self._latched[topic] = (ns, data)
-        except Exception as exc:  # noqa: BLE001 - the live view must never end the run: say so, keep serving
-            _log.warning("live view: a message was not sent", error=repr(exc))
+        except Exception as exc:  # noqa: BLE001 - the live view must never end the run: say so once, keep serving
+            self.stats.failed += 1
+            if self.stats.failed == 1:
+                _log.warning("live view: a message was not sent (further failures are only counted)",
+                             error=repr(exc))
 
     def _channel(self, topic: str):
         name, schema = channel_schema(topic)
