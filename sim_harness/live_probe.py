@@ -170,6 +170,8 @@ async def probe_run(duration_s: float, clients: str, out_dir: str, camera_frames
             "deadline_miss_t_s": deadline_miss_times(summary["run_dir"]), "tick_p99_ms": summary["tick_p99_ms"],
             "tick_start_late_p99_ms": summary.get("tick_start_late_p99_ms"),
             "live_messages_dropped": summary.get("recording", {}).get("live_messages_dropped"),
+            "live_cpu_s": summary.get("recording", {}).get("live_cpu_s"),
+            "camera_cpu_s": summary.get("recording", {}).get("camera_cpu_s"),
             **{f"{t.strip('/')}_messages": got.count(t) for t in RATE_TOPICS},
             **{f"{t.strip('/')}_min_hz": got.min_rate_hz(t) for t in RATE_TOPICS}}
 

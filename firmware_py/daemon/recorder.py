@@ -37,7 +37,7 @@ class Recorder:
         if self.live is not None:
             s = self.live.stats
             out.update(live_url=self.live.url, live_messages_sent=s.sent, live_messages_dropped=s.dropped,
-                       live_subscriptions=s.subscriptions)
+                       live_subscriptions=s.subscriptions, live_cpu_s=round(s.cpu_s, 3))
         return out
 
     def tick(self, msg: dict) -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import queue
 import threading
+import time
 from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -68,12 +69,13 @@ class CameraLogStats:
     dropped_budget: int = 0  # logging.max_total_mb reached
     failed: int = 0  # the encoder refused the image
     ring_dumps: Counter = field(default_factory=Counter)  # by fault kind
+    cpu_s: float = 0.0  # CPU time of the encoder thread (JPEG, base64, JSON)
 
     def as_dict(self) -> dict:
         return {"camera_frames_written": self.written, "camera_jpeg_mb": round(self.jpeg_bytes / 1e6, 3),
                 "camera_frames_dropped_busy": self.dropped_busy,
                 "camera_frames_dropped_budget": self.dropped_budget, "camera_frames_failed": self.failed,
-                "camera_ring_dumps": dict(self.ring_dumps)}
+                "camera_ring_dumps": dict(self.ring_dumps), "camera_cpu_s": round(self.cpu_s, 3)}
 
 
 class CameraLog:
@@ -125,11 +127,13 @@ class CameraLog:
     # ---- the encoder thread --------------------------------------------------------------------------
     def _run(self) -> None:
         while (shot := self._queue.get()) is not None:
+            t0 = time.thread_time()  # this thread's CPU time: what recording frames costs the robot's computer
             try:
                 self._write(shot)
             except Exception as exc:  # noqa: BLE001 - a bad frame must not end the recording of the others
                 self.stats.failed += 1
                 _log.warning("camera frame not recorded", frame_id=shot.frame_id, error=repr(exc))
+            self.stats.cpu_s += time.thread_time() - t0
 
     def _write(self, shot: _Shot) -> None:
         ok, jpeg = cv2.imencode(".jpg", shot.image, [cv2.IMWRITE_JPEG_QUALITY, self.settings.jpeg_quality])

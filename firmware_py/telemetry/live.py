@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ipaddress
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -76,6 +77,7 @@ class LiveStats:
     sent: int = 0  # handed to the SDK (which sends them to every subscribed client)
     subscriptions: int = 0  # client subscriptions so far, over the run
     failed: int = 0  # drains the SDK raised in (the first is logged)
+    cpu_s: float = 0.0  # CPU time of the feed's thread, the SDK's log calls included
 
 
 class LiveFeed:
@@ -121,7 +123,9 @@ class LiveFeed:
     # ---- the feed thread --------------------------------------------------------------------------------
     def _run(self) -> None:
         while not self._stop.wait(self.period_s):
+            t0 = time.thread_time()  # this thread's CPU time: what the feed costs the robot's computer
             self._drain()
+            self.stats.cpu_s += time.thread_time() - t0
 
     def _drain(self) -> None:
         try:
