@@ -108,13 +108,19 @@ class StartupCfg:
 
 @dataclass(frozen=True, kw_only=True)
 class CameraDevCfg:
-    kind: str = _f(choices=("v4l2", "harness"))
-    device: str = _f(default="")  # /dev/videoN or an index; the harness ignores it
+    # realsense: the D435i through librealsense (the optional extra `realsense`: exposure, hardware stamps,
+    # gyro); v4l2: any UVC camera through OpenCV; harness: the simulated camera (`sim_harness run` only)
+    kind: str = _f(choices=("v4l2", "realsense", "harness"))
+    device: str = _f(default="")  # v4l2: /dev/videoN or an index; realsense: the serial number, "" = the first
     width: int = _f(16, 4096)
     height: int = _f(16, 4096)
     fps: float = _f(1.0, 120.0)
-    fourcc: str = _f(default="YUYV")
-    timeout_s: float = _f(0.01, 10.0)
+    fourcc: str = _f(default="YUYV")  # v4l2 only
+    timeout_s: float = _f(0.01, 10.0)  # realsense: no frame for this long = unplugged, reopened
+    # realsense only: manual exposure and gain (auto exposure off: a swinging head needs a short, fixed one)
+    exposure_ms: float = _f(0.1, 100.0, default=5.0)  # ≤ the frame period; docs/localization.md
+    gain: float = _f(0.0, 128.0, default=64.0)  # the colour sensor's gain option (D435i: 0..128)
+    gyro_hz: int = _f(choices=(0, 200, 400), default=200)  # the gyro stream's rate; 0 = no gyro
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -359,6 +365,7 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
         raise ConfigError(f"{ld.source}: controller.los: missing (expected lookahead_m, kp, kd_s)")
     if cfg.reward.d2_m < cfg.reward.d1_m:
         ld.fail("reward.d2_m", f"≥ reward.d1_m = {cfg.reward.d1_m}", cfg.reward.d2_m)
+    _check_camera(cfg.devices.camera, ld)
     if cfg.recovery.retry_backoff_max_s < cfg.recovery.retry_backoff_min_s:
         ld.fail("recovery.retry_backoff_max_s", "≥ recovery.retry_backoff_min_s", cfg.recovery.retry_backoff_max_s)
     if cfg.localization.fix_stop_after_s < cfg.localization.fix_slow_after_s:
@@ -374,6 +381,12 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
         if lo > hi:
             ld.fail(f"sim.{_RANGE_KEYS[i]}", "[low, high] with low ≤ high", [lo, hi])
     _check_randomization(cfg.sim, ld)
+
+
+def _check_camera(cam: CameraDevCfg, ld: _Loader) -> None:
+    """A realsense exposure must fit in one frame period (the sensor would lower the frame rate instead)."""
+    if cam.kind == "realsense" and cam.exposure_ms > 1000.0 / cam.fps:
+        ld.fail("devices.camera.exposure_ms", f"≤ the frame period {1000.0 / cam.fps:g} ms", cam.exposure_ms)
 
 
 _RANGE_KEYS = ("line_y_m", "sine_a_m", "sine_w_rad_m", "sine_phi_m", "circle_r_m", "target_distance_m")

@@ -1,4 +1,4 @@
-"""Device layer: small interfaces (base), real drivers (camera_v4l2, dynamixel, maestro), typed errors.
+"""Device layer: small interfaces (base), real drivers (camera_v4l2, realsense, dynamixel, maestro), typed errors.
 
 Link supervision (retries, heartbeat, reconnect, torque recovery) is in `supervision/`, the frozen-frame
 check in `frame_screen.py`; both report through a sink the daemon provides and import nothing above this layer.
@@ -16,6 +16,7 @@ from .base import (
                    DeviceNotOpen,
                    DeviceTimeout,
                    Frame,
+                   GyroSample,
                    JointBus,
                    LimitError,
                    ModelMismatch,
@@ -26,5 +27,5 @@ from .base import (
 )
 
 __all__ = ["Camera", "Clock", "DeviceConfigError", "DeviceDisconnected", "DeviceError", "DeviceNotFound",
-           "DeviceNotOpen", "DeviceTimeout", "Frame", "JointBus", "LimitError", "ModelMismatch", "PanAxis",
+           "DeviceNotOpen", "DeviceTimeout", "Frame", "GyroSample", "JointBus", "LimitError", "ModelMismatch", "PanAxis",
            "PanStatus", "ProtocolError", "ServoStatusError"]

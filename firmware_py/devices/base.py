@@ -74,6 +74,18 @@ class Frame:
     frame_id: int  # strictly increasing per camera object, 1 for the first frame
 
 
+@dataclass(frozen=True)
+class GyroSample:
+    """One angular-rate sample of the camera's IMU (the D435i's BMI055), on the daemon's clock.
+
+    The camera sits on the pan axis, so the rate is the camera's: the head's yaw rate plus the pan's rate.
+    Mount frame: x forward along the optical axis, y left, z up (world z for a level head)."""
+
+    stamp_s: float  # injected clock, when the rate was measured (the device's timestamp, mapped)
+    yaw_rate_rad_s: float  # about the mount's z (up): + = counter-clockwise seen from above
+    rate_xyz_rad_s: tuple[float, float, float] | None = None  # about the mount's x, y, z; None: z only
+
+
 class Camera(abc.ABC):
     @abc.abstractmethod
     def open(self) -> None: ...
@@ -87,6 +99,13 @@ class Camera(abc.ABC):
 
     @abc.abstractmethod
     def close(self) -> None: ...
+
+    def read_gyro(self) -> list[GyroSample]:
+        """The gyro samples that arrived since the last call, oldest first; never blocks.
+
+        Empty for a camera without an IMU (this default). A caller that polls too rarely loses the oldest
+        samples beyond the driver's buffer (counted by the driver), never the newest."""
+        return []
 
 
 # -------------------------------------------------------------------------------------------------- pan axis
