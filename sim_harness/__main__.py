@@ -61,7 +61,7 @@ def cmd_run(args) -> int:
                              f"sections, such as sim_harness/configs/harness.yaml)")
         cfg = with_overrides(cfg, controller=args.controller, policy=args.policy,
                              path=args.path, start=args.start, duration=args.duration, faults=args.faults,
-                             target_distance=args.target_distance, perturb=args.perturb)
+                             target_distance=args.target_distance, perturb=args.perturb, camera=args.camera)
         harness = Harness(cfg, config_path, args.out, True, sys.stderr, realtime=args.realtime, hil=hil)
     except (PathSpecError, FaultSpecError, *_input_errors()) as exc:
         return bad_input(str(exc))
@@ -96,7 +96,11 @@ def main(argv=None) -> int:
     run.add_argument("--faults", help="fault spec, e.g. camera_drop:rate=0.3;marker_occlusion:t=10-13")
     run.add_argument("--perturb", help="perturbation knobs KEY=VALUE[,KEY=VALUE...], e.g. mass=1.2,camera_fps=15 "
                      "(lateral_friction, axial_friction, mass, servo_speed, servo_torque: scales; "
-                     "joint_zero_error_rad, camera_latency_s, camera_fps, pose_noise_m; docs/harness.md)")
+                     "joint_zero_error_rad, camera_latency_s, camera_fps, pose_noise_m; the camera twin's exposure_ms; "
+                     "docs/harness.md)")
+    run.add_argument("--camera", choices=["harness", "realsense"],
+                     help="the camera the daemon reads: the rendering twin (harness, the default) or the same frames "
+                          "and a simulated gyro through librealsense's software device into the realsense driver")
     run.add_argument("--out", help="run root directory (default: logging.run_root_dir of the config)")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     run.add_argument("--realtime", action="store_true", help="pace the loop at real time (soak runs)")

@@ -23,7 +23,7 @@ import yaml
 from firmware_py.config import Config, config_to_dict, load_config
 from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
-from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
+from firmware_py.daemon.factory import build_camera, build_controller, build_devices, build_localizer
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.daemon.session import open_session
 from firmware_py.daemon.states import State
@@ -45,6 +45,7 @@ from sim_harness.perturb import (
 )
 from sim_harness.twins import Ax12aTwin, MaestroTwin
 from sim_harness.twins.camera import AsyncRenderedCamera, RenderedCamera
+from sim_harness.twins.realsense_twin import AsyncRealsenseTwinCamera, RealsenseTwinCamera
 
 DEFAULT_CONFIG = os.path.join(os.path.dirname(__file__), "configs", "harness.yaml")
 
@@ -74,7 +75,7 @@ class HarnessRun:
 
 
 def with_overrides(cfg: Config, controller=None, policy=None, path=None, start=None, duration=None,
-                   faults=None, target_distance=None, perturb=None) -> Config:
+                   faults=None, target_distance=None, perturb=None, camera=None) -> Config:
     ctrl = cfg.controller
     if controller:
         ctrl = dataclasses.replace(ctrl, kind=controller)
@@ -88,7 +89,10 @@ def with_overrides(cfg: Config, controller=None, policy=None, path=None, start=N
                             duration_s=duration if duration is not None else h.duration_s,
                             faults=faults if faults is not None else h.faults,
                             perturb=perturb if perturb is not None else h.perturb)
-    return cfg.replace(controller=ctrl, task=task, harness=h)
+    devices = cfg.devices
+    if camera is not None:  # --camera realsense: the twin behind librealsense; harness: the plain twin
+        devices = dataclasses.replace(devices, camera=dataclasses.replace(devices.camera, kind=camera))
+    return cfg.replace(controller=ctrl, task=task, harness=h, devices=devices)
 
 
 def maestro_board_settings(cfg: Config) -> dict:
@@ -130,7 +134,8 @@ class Harness:
         self.realtime = realtime or bool(hil)  # a real device runs at its own pace
         self.camera = self._make_camera(cfg)
         controller = build_controller(cfg)
-        devices = build_devices(cfg, self.clock.now, camera=self.camera, pan_port=pan_port, joints_port=joints_port)
+        devices = build_devices(cfg, self.clock.now, camera=self._daemon_camera(cfg), pan_port=pan_port,
+                                joints_port=joints_port)
         rec, log = self._open_session(config_path, controller, record, out_dir, log_stream)
         self.daemon = Daemon(cfg, devices, controller, build_localizer(cfg), self.clock, rec, log)
         self.truth = Truth()
@@ -169,14 +174,26 @@ class Harness:
         return pan_port, joints_port
 
     def _make_camera(self, cfg: Config):
-        """The rendering camera twin: at the configured size and rate unless perturbed."""
-        camera_cls = AsyncRenderedCamera if self.realtime else RenderedCamera
-        # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
+        """The rendering camera twin: at the configured size and rate unless perturbed; behind a librealsense
+        software device for devices.camera.kind realsense (`--camera realsense`)."""
         cam = cfg.devices.camera  # the twin renders at the camera's size and rate
+        if cam.kind == "realsense":
+            camera_cls = AsyncRealsenseTwinCamera if self.realtime else RealsenseTwinCamera
+        else:
+            camera_cls = AsyncRenderedCamera if self.realtime else RenderedCamera
+        # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
         return camera_cls(self.model, self.data, self.idx.camera, cam.width, cam.height,
                           self.perturb.get("camera_fps", cam.fps), self.clock.now, seed=cfg.harness.seed,
                           latency_s=self.perturb.get("camera_latency_s", 0.0),
-                          pose_noise_m=self.perturb.get("pose_noise_m", 0.0))
+                          pose_noise_m=self.perturb.get("pose_noise_m", 0.0),
+                          exposure_ms=self.perturb.get("exposure_ms", 0.0))
+
+    def _daemon_camera(self, cfg: Config):
+        """What the daemon reads: the twin itself, or the real librealsense driver on the twin's device."""
+        if cfg.devices.camera.kind != "realsense":
+            return self.camera
+        self.camera.open()  # the twin renders from now on; the daemon opens the driver, which finds its device
+        return build_camera(cfg, self.clock.now, devices=self.camera, system_clock=self.camera.system_clock)
 
     def _open_session(self, config_path: str, controller, record: bool, out_dir: str | None, log_stream):
         """(recorder, log) for the daemon: a run directory's session when recording, else a null recorder."""
@@ -308,6 +325,8 @@ class Harness:
 
     def close(self) -> None:
         self.daemon.dev.close_all()  # the camera twin too (its render worker, in real time)
+        if self.camera is not self.daemon.dev.camera:  # --camera realsense: the driver above, the twin here
+            self.camera.close()
         self.daemon.loc.close()
         for device in (self.pan_twin, self.bus_twin, *self.hil.values()):
             if device is not None:

@@ -143,6 +143,8 @@ class SnakeIndex:
     head_site: int
     module_bodies: np.ndarray  # [9], head first
     camera: int
+    imu_site: int  # the D435i's IMU, in librealsense's axes (x right, y down, z forward)
+    gyro_adr: int  # sensordata address of the head_gyro's 3 values (rad/s about the imu site's axes)
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> SnakeIndex:
@@ -165,6 +167,8 @@ class SnakeIndex:
             module_bodies=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"m{k}")
                                     for k in range(1, N_MODULES + 1)]),
             camera=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "head_cam"),
+            imu_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "imu"),
+            gyro_adr=int(model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "head_gyro")]),
         )
 
 
@@ -200,6 +204,19 @@ def camera_yaw(data: mujoco.MjData, idx: SnakeIndex) -> float:
     return float(np.arctan2(-r[5], -r[2]))
 
 
+def camera_gyro(data: mujoco.MjData, idx: SnakeIndex) -> np.ndarray:
+    """The camera's true angular velocity (rad/s) in the IMU's axes (x right, y down, z forward), as the
+    head_gyro sensor read it at the last mj_forward (in mj_step: the state before the step)."""
+    return data.sensordata[idx.gyro_adr:idx.gyro_adr + 3].copy()
+
+
+def camera_velocity(model: mujoco.MjModel, data: mujoco.MjData, imu_site: int) -> tuple[np.ndarray, np.ndarray]:
+    """(angular rad/s, linear m/s) of the camera in the IMU site's axes (x right, y down, z forward)."""
+    v = np.empty(6)
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, imu_site, v, 1)
+    return v[:3], v[3:]
+
+
 def set_joint_targets(data: mujoco.MjData, idx: SnakeIndex, angles_rad: Sequence[float]) -> None:
     data.ctrl[idx.joint_act] = angles_rad
 
@@ -227,8 +244,13 @@ def camera_intrinsics(model: mujoco.MjModel, idx: SnakeIndex, width: int, height
 
     MuJoCo's principal point is the image centre ((w−1)/2, (h−1)/2) in OpenCV's pixel-centre convention
     (measured with a rendered chessboard, docs/calibration.md)."""
-    f = 0.5 * height / np.tan(np.deg2rad(model.cam_fovy[idx.camera]) / 2)
-    return float(f), float(f), (width - 1) / 2.0, (height - 1) / 2.0
+    f = focal_px(model, idx.camera, height)
+    return f, f, (width - 1) / 2.0, (height - 1) / 2.0
+
+
+def focal_px(model: mujoco.MjModel, camera_id: int, height: int) -> float:
+    """The focal length in pixels of a camera rendered `height` pixels high (fovy is vertical)."""
+    return float(0.5 * height / np.tan(np.deg2rad(model.cam_fovy[camera_id]) / 2))
 
 
 def substeps(model: mujoco.MjModel, period_s: float) -> int:

@@ -11,6 +11,8 @@ What each knob changes:
   a fixed seeded pattern, added to the commanded angle on the way to the MuJoCo actuator).
 - `camera_latency_s`, `camera_fps`, `pose_noise_m`: what the head pose estimate is built from
   (sim_harness/sensing.py in training, the camera twin in the harness).
+- `exposure_ms` (HARNESS_KNOBS, the harness only: not a training range, since the environments render no
+  frames): the camera twin blurs each frame along its image motion over this exposure.
 
 A knob's physically allowed range is the limit of its field in firmware_py.config.RandomizationCfg (one
 place: the config validates its ranges against it, `parse_perturb` validates values against it).
@@ -20,12 +22,12 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
 
-from firmware_py.config import RANDOMIZATION_KEYS, ConfigError, allowed_range
+from firmware_py.config import RANDOMIZATION_KEYS, CameraDevCfg, ConfigError, allowed_range
 from sim_harness import model as sim
 
 
@@ -65,6 +67,19 @@ KNOBS: dict[str, Knob] = {k.name: k for k in (
 )}
 assert tuple(KNOBS) == RANDOMIZATION_KEYS, "the knob table and config.RandomizationCfg must list the same knobs"
 
+
+def _camera_knob(name: str, config_field: str, unit: str, meaning: str) -> Knob:
+    meta = {f.name: f.metadata for f in fields(CameraDevCfg)}[config_field]
+    return Knob(name, None, float(meta["lo"]), float(meta["hi"]), unit, meaning)
+
+
+# Knobs of the harness's camera twin alone, not training ranges: the environments render no frames, so there is
+# nothing for them to randomise (their range is the config's devices.camera field of the same name).
+HARNESS_KNOBS: dict[str, Knob] = {k.name: k for k in (
+    _camera_knob("exposure_ms", "exposure_ms", "ms", "exposure the frames are motion-blurred over; default sharp"),
+)}
+ALL_KNOBS: dict[str, Knob] = {**KNOBS, **HARNESS_KNOBS}
+
 # pose_noise_m is σ of a fix's x and y; its yaw gets σ / this. A fix's position comes from the marker's pose seen
 # from the camera (eq. 5): a yaw error δθ relative to the board moves the solved head sideways by about the
 # distance × δθ, so a fix's position and yaw errors are tied by the distance to the board, ~1-3 m in the arenas.
@@ -77,9 +92,9 @@ SENSING_KNOBS = ("camera_latency_s", "camera_fps", "pose_noise_m")
 # ----------------------------------------------------------------------------------------------- parsing
 def check_knob(name: str, value) -> float:
     """The value as a float, or PerturbError naming the knob and what was expected."""
-    knob = KNOBS.get(name)
+    knob = ALL_KNOBS.get(name)
     if knob is None:
-        raise PerturbError(f"--perturb: unknown knob {name!r} (expected one of {', '.join(KNOBS)})")
+        raise PerturbError(f"--perturb: unknown knob {name!r} (expected one of {', '.join(ALL_KNOBS)})")
     try:
         v = float(value)
     except (TypeError, ValueError):

@@ -11,6 +11,7 @@ from firmware_py.daemon.links import Devices
 from firmware_py.devices.camera_v4l2 import V4l2Camera
 from firmware_py.devices.dynamixel import Ax12aPanAxis
 from firmware_py.devices.maestro import MaestroJointBus
+from firmware_py.devices.realsense import RealsenseCamera
 from firmware_py.localization.localizer import build_localizer as build_localizer_from_files
 
 
@@ -46,11 +47,19 @@ def build_joints(cfg: Config, port: str | None = None):
     return MaestroJointBus(port or j.port, j.channels, baud=j.baud, reply_timeout_s=j.timeout_s, crc=j.crc)
 
 
-def build_camera(cfg: Config, clock):
+def build_camera(cfg: Config, clock, **realsense_seams):
+    """The configured camera's driver. `realsense_seams` (the harness's software device): `devices=`, where the
+    driver finds cameras, and `system_clock=`, the clock librealsense's global timestamps are on."""
     c = cfg.devices.camera
     if c.kind == "harness":
         raise ConfigError(f"{cfg.source}: devices.camera.kind: 'harness' exists only under "
-                          "`python -m sim_harness run`; use v4l2 on the robot")
+                          "`python -m sim_harness run`; use realsense or v4l2 on the robot")
+    if c.kind == "realsense":
+        rc = cfg.recovery
+        return RealsenseCamera(c.device, width=c.width, height=c.height, fps=c.fps, exposure_ms=c.exposure_ms,
+                               gain=c.gain, gyro_hz=c.gyro_hz, clock=clock, silence_timeout_s=c.timeout_s,
+                               reconnect_backoff_s=(rc.retry_backoff_min_s, rc.retry_backoff_max_s),
+                               **realsense_seams)
     device = int(c.device) if c.device.isdigit() else c.device  # an index or a /dev/video path
     return V4l2Camera(device, width=c.width, height=c.height, fps=c.fps, fourcc=c.fourcc, clock=clock)
 

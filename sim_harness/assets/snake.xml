@@ -78,6 +78,10 @@
              fovy 42.64 deg = the nominal D435i 640x480 intrinsics (fy 615 px): the colour stream's ~42 deg
              vertical FOV, which its 4:3 modes keep. -->
         <camera name="head_cam" pos="0.03 0 0.013" xyaxes="0 -1 0 0 0 1" fovy="42.642" resolution="640 480"/>
+        <!-- The D435i's IMU (a BMI055) in librealsense's axes for it: x right, y down, z forward along the
+             optical axis. Its gyro (sensor "head_gyro") reads the camera's true angular velocity; the camera twin
+             samples it at the gyro's rate and adds the BMI055's noise and bias (sim_harness/twins/gyro.py). -->
+        <site name="imu" pos="0.03 0 0.013" xyaxes="0 -1 0 0 0 -1" size="0.004" group="5"/>
       </body>
       <body name="m2" pos="-0.12 0 0">
         <joint name="j1" class="yaw" pos="0.06 0 0"/>
@@ -146,4 +150,7 @@
     <position name="j8" joint="j8" class="servo"/>
     <position name="pan" joint="pan" kp="8" forcerange="-1.5 1.5" ctrlrange="-2.443 2.443"/>
   </actuator>
+  <sensor>
+    <gyro name="head_gyro" site="imu"/>
+  </sensor>
 </mujoco>

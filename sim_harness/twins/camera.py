@@ -22,6 +22,8 @@ Perturbations (sim_harness/perturb.py, `--perturb`; docs/harness.md):
     latency_s             a frame reaches read_latest() this long after its exposure (simulated time; in real
                           time at least its render time), stamped with the exposure time; frames in transit
                           are held, and of several that have arrived only the newest is handed over
+    exposure_ms           frames blurred along their image motion over this exposure (motion_blur.py); 0 (the
+                          default) = sharp, as every figure before this knob was measured
     pose_noise_m          each frame is rendered from a camera displaced by Gaussian noise of this σ in world
                           x and y and turned by σ / POSE_NOISE_YAW_LEVER_M about z (as sim_harness.sensing models a fix),
                           so the unchanged localiser solves a noisy head pose from real pixels
@@ -38,7 +40,9 @@ import mujoco
 import numpy as np
 
 from firmware_py.devices.base import Camera, Frame
+from sim_harness import model as sim
 from sim_harness.perturb import POSE_NOISE_YAW_LEVER_M
+from sim_harness.twins.motion_blur import apply_blur, image_motion_px_s
 
 _BOARD = re.compile(r"^board\d+_tag(\d+)$")
 _HIDDEN_GROUP = 5  # MuJoCo's default scene option renders geom groups 0-2 only
@@ -50,9 +54,11 @@ def noise_planes(width: int, height: int, seed: int) -> np.ndarray:
 
 
 def render_bgr(renderer, data, camera_id: int, noise: np.ndarray | None, index: int, out=None,
-               jitter: tuple[float, float, float] | None = None) -> np.ndarray:
+               jitter: tuple[float, float, float] | None = None,
+               smear_px: tuple[float, float] | None = None) -> np.ndarray:
     """One BGR frame (as OpenCV delivers) of `data` through `camera_id`, with noise plane `index` XOR-ed in;
-    `jitter` (dx_m, dy_m, dyaw_rad) displaces the camera in the world for this frame only."""
+    `jitter` (dx_m, dy_m, dyaw_rad) displaces the camera in the world for this frame only; `smear_px` blurs
+    it along that image motion over the exposure (motion_blur.py), before the sensor noise."""
     if jitter is not None:
         with jittered_camera(data, camera_id, *jitter):
             renderer.update_scene(data, camera=camera_id)
@@ -62,6 +68,7 @@ def render_bgr(renderer, data, camera_id: int, noise: np.ndarray | None, index: 
     if out is None:
         out = np.empty_like(rgb)
     out[...] = rgb[:, :, ::-1]
+    apply_blur(out, smear_px)
     if noise is not None:
         np.bitwise_xor(out, noise[index % _NOISE_PLANES], out=out)
     return out
@@ -92,7 +99,8 @@ class jittered_camera:
 
 class RenderedCamera(Camera):
     def __init__(self, model, data, camera_id: int, width: int, height: int, fps: float, clock,
-                 sensor_noise: bool = True, seed: int = 0, latency_s: float = 0.0, pose_noise_m: float = 0.0):
+                 sensor_noise: bool = True, seed: int = 0, latency_s: float = 0.0, pose_noise_m: float = 0.0,
+                 exposure_ms: float = 0.0):
         self.model, self.data, self.camera_id = model, data, camera_id
         self.width, self.height, self.period_s, self.clock = width, height, 1.0 / fps, clock
         self._renderer = None
@@ -125,6 +133,11 @@ class RenderedCamera(Camera):
         self._in_transit: list[tuple[float, Frame]] = []  # (arrival time, frame), oldest first
         self.pose_noise_m = float(pose_noise_m)
         self._jitter_rng = np.random.default_rng([seed, 0x9E5E])
+        self.exposure_ms = float(exposure_ms)  # > 0: frames blurred over this exposure (motion_blur.py)
+        self._imu_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "imu")
+        self._focal_px = sim.focal_px(model, camera_id, height)
+        self._tag_geom_ids = np.array(sorted(self._geom_group), dtype=int)
+        self.last_smear_px: tuple[float, float] | None = None
 
     @property
     def tag_ids(self) -> list[int]:
@@ -174,7 +187,25 @@ class RenderedCamera(Camera):
 
     def _expose(self, now: float) -> None:
         self._rendered(render_bgr(self._renderer, self.data, self.camera_id, self._noise, self.frames_rendered,
-                                  jitter=self._next_jitter()), now)
+                                  jitter=self._next_jitter(), smear_px=self._next_smear()), now)
+
+    def _next_smear(self) -> tuple[float, float] | None:
+        """This frame's image motion over the exposure (px), None without an exposure to blur over."""
+        if self.exposure_ms <= 0.0:
+            return None
+        omega, velocity = sim.camera_velocity(self.model, self.data, self._imu_site)
+        u_px_s, v_px_s = image_motion_px_s(self._focal_px, omega, velocity, self._board_depth_m())
+        t = self.exposure_ms * 1e-3
+        self.last_smear_px = (u_px_s * t, v_px_s * t)
+        return self.last_smear_px
+
+    def _board_depth_m(self) -> float:
+        """How far ahead along the optical axis the nearest marker face lies (5 m when none is ahead)."""
+        ahead = -self.data.cam_xmat[self.camera_id].reshape(3, 3)[:, 2]  # a MuJoCo camera looks along −z
+        rel = self.data.geom_xpos[self._tag_geom_ids] - self.data.cam_xpos[self.camera_id]
+        depth = rel @ ahead
+        depth = depth[depth > 0.05]
+        return float(depth.min()) if depth.size else 5.0
 
     def _next_jitter(self) -> tuple[float, float, float] | None:
         """This frame's camera displacement (perturbation pose_noise_m), None without one."""
@@ -192,14 +223,18 @@ class RenderedCamera(Camera):
         self.frame_id += 1
         frame = Frame(image=image, stamp_s=stamp_s, frame_id=self.frame_id)
         if self.latency_s <= 0.0:
-            self._pending = frame
+            self._hand_over(frame)
         else:
             self._in_transit.append((stamp_s + self.latency_s, frame))
 
     def _arrive(self, now: float) -> None:
         """Frames in transit whose latency has passed: the newest becomes the one read_latest hands over."""
         while self._in_transit and self._in_transit[0][0] <= now + 1e-9:
-            self._pending = self._in_transit.pop(0)[1]
+            self._hand_over(self._in_transit.pop(0)[1])
+
+    def _hand_over(self, frame: Frame) -> None:
+        """A frame has reached the driver's side (the realsense twin pushes it into librealsense instead)."""
+        self._pending = frame
 
     def read_latest(self, timeout_s: float) -> Frame | None:
         if self.read_delay_s > 0.0:
@@ -264,7 +299,8 @@ class AsyncRenderedCamera(RenderedCamera):
             self.frames_dropped_busy += 1
             return
         groups = np.array([self.model.geom_group[g] for g in self._groups], dtype=np.int32)
-        self._conn.send((self._requests, self.data.qpos.copy(), self._groups, groups, self._next_jitter()))
+        self._conn.send((self._requests, self.data.qpos.copy(), self._groups, groups, self._next_jitter(),
+                         self._next_smear()))
         self._in_flight = (self._requests, now)
         self._requests += 1
 
@@ -298,11 +334,11 @@ def _render_worker(conn, model, camera_id: int, width: int, height: int, shared,
                 break
             if msg is None:
                 break
-            seq, qpos, geoms, groups, jitter = msg
+            seq, qpos, geoms, groups, jitter, smear = msg
             data.qpos[:] = qpos
             model.geom_group[geoms] = groups
             mujoco.mj_forward(model, data)
-            render_bgr(renderer, data, camera_id, noise, seq, out=out, jitter=jitter)
+            render_bgr(renderer, data, camera_id, noise, seq, out=out, jitter=jitter, smear_px=smear)
             conn.send(seq)
     finally:
         renderer.close()
