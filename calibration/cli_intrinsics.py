@@ -21,6 +21,7 @@ from calibration.capture import (
     list_images,
 )
 from calibration.cli_common import InputError
+from calibration.cli_intrinsics_device import run_from_device
 from calibration.intrinsics import REJECT_FACTOR, CalibrationFailed, Solution, View, calibrate, check_rms
 from calibration.progress import Progress
 from firmware_py.localization.intrinsics import (
@@ -45,7 +46,9 @@ def add_parser(sub) -> None:
     src = i.add_mutually_exclusive_group(required=True)
     src.add_argument("--images", type=common.directory, metavar="DIR", help="folder of board images (png, jpg, ...)")
     src.add_argument("--camera", metavar="DEVICE", help="live capture: V4L2 index (0) or device path/URL")
-    i.add_argument("--board", type=common.board, required=True, metavar="SPEC", help=BOARD_FORMS)
+    src.add_argument("--from-device", nargs="?", const="", metavar="SERIAL",
+                     help="a RealSense's factory intrinsics (no board; SERIAL: which camera, default the first)")
+    i.add_argument("--board", type=common.board, metavar="SPEC", help=BOARD_FORMS + " (not with --from-device)")
     dst = i.add_mutually_exclusive_group(required=True)
     dst.add_argument("--out", metavar="FILE.yaml", help="intrinsics file to write")
     dst.add_argument(
@@ -72,6 +75,10 @@ def run(args: argparse.Namespace, inject: dict) -> int:
     stream_size = _output_from_config(args) if args.config else None
     if os.path.isdir(args.out):  # found out before a capture session, not after it
         raise InputError(f"--out: '{args.out}' is a directory; expected a file name such as intrinsics.yaml")
+    if args.from_device is not None:
+        return run_from_device(args, stream_size, inject)
+    if args.board is None:
+        raise InputError("--board: required with --images or --camera (e.g. chessboard:9x6:0.025)")
     if args.images:
         views, size, missed = _views_from_images(args.images, args.board)
     else:

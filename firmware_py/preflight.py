@@ -22,6 +22,7 @@ import numpy as np
 from firmware_py.config import Config
 from firmware_py.daemon.factory import build_camera, build_controller, build_joints, build_pan
 from firmware_py.devices.maestro import protocol as mp
+from firmware_py.devices.realsense import RealsenseCamera, d435i
 from firmware_py.localization.intrinsics import load_intrinsics
 from firmware_py.localization.marker_map import load_marker_map
 from firmware_py.observation import LAYOUTS
@@ -110,15 +111,63 @@ def _opened(make, probe):
             pass
 
 
-def check_camera(cfg: Config, clock) -> CheckRow:
+def check_camera(cfg: Config, clock, wait=time.sleep, **camera_seams) -> CheckRow:
+    """A frame within 2 s; for a RealSense also its exposure, its gyro, and its factory intrinsics against the
+    configured file (`camera_seams`: the harness's software device, in tests)."""
     def probe(cam):
-        frame = cam.read_latest(timeout_s=2.0)
+        frame = _first_frame(cam, wait)
         if frame is None:
             return CheckRow("camera", False, "opened, but no frame within 2 s")
         h, w = frame.image.shape[:2]
-        return CheckRow("camera", True, f"{w}×{h} frame", {"width": int(w), "height": int(h)})
+        row = CheckRow("camera", True, f"{w}×{h} frame", {"width": int(w), "height": int(h)})
+        if isinstance(cam, RealsenseCamera):
+            _add_realsense_checks(row, cam, cfg)
+        return row
 
-    return _opened(lambda: build_camera(cfg, clock), probe)
+    return _opened(lambda: build_camera(cfg, clock, **camera_seams), probe)
+
+
+def _first_frame(cam, wait, timeout_s: float = 2.0, poll_s: float = 0.02):
+    """The V4L2 driver waits inside read_latest; the RealSense one never blocks, so poll it."""
+    frame = cam.read_latest(timeout_s=timeout_s)
+    for _ in range(int(timeout_s / poll_s)):
+        if frame is not None:
+            break
+        wait(poll_s)
+        frame = cam.read_latest(timeout_s=0.0)
+    return frame
+
+
+def _add_realsense_checks(row: CheckRow, cam: RealsenseCamera, cfg: Config) -> None:
+    gyro = cam.read_gyro()
+    row.figures.update(serial=cam.device_serial, exposure_ms=cam.exposure_ms_applied, has_gyro=cam.has_gyro,
+                       gyro_samples=len(gyro))
+    row.detail += f", exposure {cam.exposure_ms_applied:g} ms, gyro {'yes' if cam.has_gyro else 'none'}"
+    ok, detail, figures = compare_intrinsics(load_intrinsics(cfg.localization.intrinsics_file),
+                                             cam.factory_intrinsics(), cfg.localization.intrinsics_file)
+    row.ok = row.ok and ok
+    row.detail += f"; {detail}"
+    row.figures["factory_intrinsics"] = figures
+
+
+def compare_intrinsics(configured, factory, path: str) -> tuple[bool, str, dict]:
+    """The configured file against the device's factory intrinsics: (ok, one line, figures). Beyond
+    d435i.INTRINSICS_*_TOLERANCE the file is for another camera or mode (a chessboard calibration of the same
+    camera lands well within)."""
+    figures = {"fx": factory.fx, "fy": factory.fy, "cx": factory.cx, "cy": factory.cy,
+               "coeffs": list(factory.coeffs), "model": factory.model}
+    if configured.width is not None and (configured.width, configured.height) != (factory.width, factory.height):
+        return False, (f"{path} is for {configured.width}×{configured.height}, the device streams "
+                       f"{factory.width}×{factory.height}"), figures
+    df = max(abs(configured.fx / factory.fx - 1.0), abs(configured.fy / factory.fy - 1.0))
+    dc = max(abs(configured.cx - factory.cx), abs(configured.cy - factory.cy))
+    figures.update(focal_rel_diff=df, centre_diff_px=dc)
+    line = (f"{path} vs factory: focal {100 * df:.1f} % (≤ {100 * d435i.INTRINSICS_FOCAL_TOLERANCE:g} %), "
+            f"centre {dc:.1f} px (≤ {d435i.INTRINSICS_CENTRE_TOLERANCE_PX:g} px)")
+    ok = df <= d435i.INTRINSICS_FOCAL_TOLERANCE and dc <= d435i.INTRINSICS_CENTRE_TOLERANCE_PX
+    if not ok:
+        line += "; another camera's file? `python -m calibration intrinsics --from-device` writes the factory ones"
+    return ok, line, figures
 
 
 def check_pan(cfg: Config, exercise: ExerciseSettings | None = None) -> CheckRow:

@@ -296,3 +296,21 @@ def _intrinsics_of(profile: Any, serial: str) -> d435i.FactoryIntrinsics:
     return d435i.FactoryIntrinsics(width=int(i.width), height=int(i.height), fx=float(i.fx), fy=float(i.fy),
                                    cx=float(i.ppx), cy=float(i.ppy), coeffs=tuple(float(c) for c in i.coeffs),
                                    model=i.model.name, serial=serial)
+
+
+def read_factory_intrinsics(serial: str = "", *, width: int, height: int,
+                            devices: DeviceSource | None = None) -> d435i.FactoryIntrinsics:
+    """The colour stream's factory intrinsics at width×height, read from the device without streaming
+    (`python -m calibration intrinsics --from-device`). DeviceNotFound / DeviceConfigError as open() raises."""
+    cam = RealsenseCamera(serial, width=width, height=height, fps=0.0, exposure_ms=1.0, gain=0.0, gyro_hz=0,
+                          devices=devices)
+    cam._rs = import_pyrealsense2(cam.name)
+    cam._devices = devices or ContextDevices(cam._rs, on_change=lambda event: None)
+    device = cam._find_device()
+    sensor = stream_sensor(cam._rs, device, cam._rs.stream.color)
+    fmt = getattr(cam._rs.format, d435i.COLOR_FORMAT)
+    for p in [] if sensor is None else sensor.get_stream_profiles():
+        vp = p.as_video_stream_profile() if p.is_video_stream_profile() else None
+        if vp is not None and p.format() == fmt and (vp.width(), vp.height()) == (width, height):
+            return _intrinsics_of(vp, cam.device_serial)
+    raise DeviceConfigError(f"{cam.name}: no {width}x{height} {d435i.COLOR_FORMAT} colour mode")
