@@ -24,11 +24,13 @@ install: $(STAMP)
 
 $(STAMP): pyproject.toml
 	@command -v systemd-analyze >/dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends systemd)
+	@# librealsense (the realsense extra's pyrealsense2 wheel) loads Debian's libusb-1.0 at import
+	@ldconfig -p | grep -q 'libusb-1.0.so.0 ' || (apt-get update -qq && apt-get install -y -qq --no-install-recommends libusb-1.0-0) || echo "warning: libusb-1.0-0 not installed; the realsense tests will be skipped"
 	test -x $(PY) || $(PY_SYS) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# torch first, pinned: an unpinned torch (e.g. via stable-baselines3) pulls a CUDA build of several GB.
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e '.[sim,train,dev]'
+	$(PY) -m pip install -q -e '.[sim,train,dev,realsense]'
 	touch $(STAMP)
 
 test: install

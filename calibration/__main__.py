@@ -33,7 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None, **inject) -> int:
-    """`inject` (tests, the harness): pan, camera, bus (unopened device objects) and ask, say, sleep, clock."""
+    """`inject` (tests, the harness): pan, camera, bus (unopened device objects) and ask, say, sleep, clock;
+    realsense_devices (where `intrinsics --from-device` finds cameras: a software device)."""
     args = build_parser().parse_args(argv)
     try:
         return SUBCOMMANDS[args.command].run(args, inject)

@@ -132,3 +132,29 @@ def test_domain_objects_built_in_code_obey_the_config_ranges():
         JointCalibration(channel=0, neutral_us=3000.0, max_us=2500.0)
     with pytest.raises(FieldError, match="zero_ticks"):
         PanCalibration(zero_ticks=2000)
+
+
+def test_firmware_imports_without_pyrealsense2_and_a_realsense_camera_says_how_to_get_it():
+    """The `realsense` extra is optional: every firmware_py module imports without it, and opening a realsense
+    camera then fails with the install hint, not an ImportError traceback."""
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] == 'pyrealsense2':\n"
+        "            raise ImportError('blocked ' + name)\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import pkgutil, importlib, firmware_py\n"
+        "for m in pkgutil.walk_packages(firmware_py.__path__, 'firmware_py.'):\n"
+        "    if not m.name.endswith('__main__'):\n"
+        "        importlib.import_module(m.name)\n"
+        "from firmware_py.devices.realsense import RealsenseCamera\n"
+        "from firmware_py.devices.base import DeviceNotFound\n"
+        "try:\n"
+        "    RealsenseCamera(width=640, height=480, fps=30, exposure_ms=1, gain=64).open()\n"
+        "except DeviceNotFound as e:\n"
+        "    print('refused:', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "refused:" in out.stdout and "pyrealsense2 is not installed" in out.stdout and "kind: v4l2" in out.stdout

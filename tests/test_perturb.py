@@ -209,3 +209,13 @@ def test_servo_torque_caps_the_force(base, nominal):
     _, f_nom = _step_response(base)
     _, f = _step_response(m)
     assert f_nom == pytest.approx(1.6, rel=1e-3) and f == pytest.approx(0.96, rel=1e-3)
+
+
+# ------------------------------------------------------------------------------------ harness-only knobs
+def test_exposure_is_a_camera_twin_knob_not_a_training_range():
+    assert P.parse_perturb("exposure_ms=10,mass=1.1") == {"exposure_ms": 10.0, "mass": 1.1}
+    assert "exposure_ms" not in P.KNOBS and "exposure_ms" in P.HARNESS_KNOBS  # the envs render no frames
+    rng = np.random.default_rng(0)
+    assert "exposure_ms" not in P.sample_knobs(rng, load_config(HARNESS_YAML).sim.randomization)
+    with pytest.raises(P.PerturbError, match=r"exposure_ms: expected a number in \[0.1, 100\] ms"):
+        P.parse_perturb("exposure_ms=500")

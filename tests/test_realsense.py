@@ -221,3 +221,54 @@ def test_realsense_config_checks_exposure_against_the_frame_period():
     data["devices"]["camera"].update(exposure_ms=20.0)
     cfg = load_config_dict(data, "robot.yaml", require_files=False)
     assert dataclasses.asdict(cfg.devices.camera)["exposure_ms"] == 20.0
+
+
+def _intrinsics_file(tmp_path, fx: float, cx: float):
+    from firmware_py.localization.intrinsics import CameraIntrinsics, write_intrinsics
+
+    path = str(tmp_path / "intr.yaml")
+    write_intrinsics(path, CameraIntrinsics(fx, fx, cx, 239.5, (0.0,) * 5, W, H, 0.3, "2026-12-22"))
+    return path
+
+
+@pytest.mark.parametrize("fx, cx, ok", [(None, 319.5, True), (0.9, 319.5, False), (None, 340.0, False)])
+def test_check_compares_the_configured_intrinsics_with_the_factory_ones(tmp_path, fx, cx, ok):
+    from firmware_py.preflight import check_camera
+
+    r = Rig()
+    try:
+        factory_fx = sim.camera_intrinsics(r.model, r.idx, W, H)[0]
+        cfg = load_config(DEFAULT_CONFIG)
+        loc = dataclasses.replace(cfg.localization,
+                                  intrinsics_file=_intrinsics_file(tmp_path, factory_fx * (fx or 1.0), cx))
+        cam = dataclasses.replace(cfg.devices.camera, kind="realsense", exposure_ms=2.0)
+        cfg = cfg.replace(localization=loc, devices=dataclasses.replace(cfg.devices, camera=cam))
+
+        def wait(s):  # the twin makes a frame when its clock says one is due
+            r.clock.advance(s)
+            r.twin.capture()
+
+        row = check_camera(cfg, r.clock.now, wait=wait, devices=r.twin, system_clock=r.twin.system_clock)
+        assert row.ok is ok, row.detail
+        assert row.figures["has_gyro"] and row.figures["exposure_ms"] == pytest.approx(2.0)
+        assert ("another camera's file?" in row.detail) is (not ok)
+    finally:
+        r.twin.close()
+
+
+def test_calibration_writes_the_factory_intrinsics_in_our_format(tmp_path, capsys):
+    from calibration.__main__ import main
+    from firmware_py.localization.intrinsics import camera_info_path, load_intrinsics
+
+    r = Rig()
+    try:
+        out = str(tmp_path / "factory.yaml")
+        assert main(["intrinsics", "--from-device", SERIAL, "--out", out], realsense_devices=r.twin) == 0
+        intr = load_intrinsics(out)
+        fx, fy, cx, cy = sim.camera_intrinsics(r.model, r.idx, W, H)
+        assert (intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height) == pytest.approx((fx, fy, cx, cy, W, H))
+        assert load_intrinsics(camera_info_path(out)).fx == pytest.approx(fx)
+        assert SERIAL in capsys.readouterr().out
+        assert main(["intrinsics", "--from-device", "nope", "--out", out], realsense_devices=r.twin) == 2
+    finally:
+        r.twin.close()

@@ -80,7 +80,11 @@ startup:
   acquire_timeout_s: 15.0
 
 devices:
-  camera: {kind: v4l2, device: /dev/video4, width: 640, height: 480, fps: 30, fourcc: YUYV, timeout_s: 0.5}
+  # The D435i through librealsense (the `realsense` extra): 1 ms exposure, the longest that keeps the localisation
+  # error ≤ 1.5 cm on the swinging head (docs/localization.md, "Exposure and motion blur"); raise the gain, not the
+  # exposure, in dim light. Without pyrealsense2: {kind: v4l2, device: /dev/video4, fourcc: YUYV} (auto exposure).
+  camera: {kind: realsense, device: "", width: 640, height: 480, fps: 30, timeout_s: 0.5, exposure_ms: 1.0, gain: 64,
+           gyro_hz: 200}
   pan: {kind: ax12, port: /dev/ttyUSB0, baud: 1000000, id: 1, zero_ticks: 512, direction: 1, timeout_s: 0.02}
   joints:
     kind: maestro
