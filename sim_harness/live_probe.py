@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from websockets.asyncio.client import connect
 
 from firmware_py import strict_json
-from firmware_py.cli_args import OneLineParser, non_negative_int, positive_float
+from firmware_py.cli_args import OneLineParser, non_negative_int, positive_float, positive_int
 from firmware_py.telemetry import read_telemetry
 from firmware_py.telemetry.live import SUBPROTOCOL
 
@@ -148,7 +148,7 @@ def harness_command(port: int | None, duration_s: float, out_dir: str, camera_fr
             "--duration", str(duration_s), "--camera-frames", str(camera_frames), "--out", out_dir, "--json"]
 
 
-CLIENTS = ("none", "reading", "reading + stalled")  # "none": the same run without --live, the baseline
+CLIENTS = ("none", "reading", "reading + stalled", "stalled")  # "none": the same run without --live, the baseline
 
 
 async def probe_run(duration_s: float, clients: str, out_dir: str, camera_frames: int = 0) -> dict:
@@ -158,7 +158,7 @@ async def probe_run(duration_s: float, clients: str, out_dir: str, camera_frames
     proc = await asyncio.create_subprocess_exec(*command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
     url = f"ws://127.0.0.1:{port}"
     stop = asyncio.Event()
-    reader = asyncio.create_task(reading_client(url, list(RATE_TOPICS))) if port else None
+    reader = asyncio.create_task(reading_client(url, list(RATE_TOPICS))) if clients.startswith("reading") else None
     stuck = asyncio.create_task(stalled_client(url, stop)) if clients.endswith("stalled") else None
     out, _ = await proc.communicate()
     stop.set()
@@ -183,8 +183,8 @@ def deadline_miss_times(run_dir: str) -> list[float]:
 
 
 def meets_target(row: dict) -> bool:
-    if row["clients"] == "none":
-        return True  # the baseline: what the machine gives without the live view
+    if row["clients"] in ("none", "stalled"):
+        return row["clients"] == "none" or row["deadline_misses"] == 0  # the baseline: what the machine gives
     rates = [row[f"{t.strip('/')}_min_hz"] for t in RATE_TOPICS]
     return row["deadline_misses"] == 0 and all(r is not None and r >= TARGET_HZ for r in rates)
 
@@ -194,11 +194,17 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=positive_float, default=60.0, help="real seconds per run (default 60)")
     p.add_argument("--camera-frames", type=non_negative_int, default=0, metavar="N",
                    help="record (and serve) every N-th camera frame in every run, the baseline included")
+    p.add_argument("--clients", default=",".join(CLIENTS[:3]),
+                   help=f"comma-separated runs, in order, from {', '.join(CLIENTS)} (default: the first three)")
+    p.add_argument("--repeat", type=positive_int, default=1, help="run the list this many times, interleaved")
     p.add_argument("--json", default="build/live_probe.json", help="where to write the figures")
     args = p.parse_args(argv)
+    runs = [c.strip() for c in args.clients.split(",")]
+    if not set(runs) <= set(CLIENTS):
+        p.error(f"argument --clients: expected some of {', '.join(CLIENTS)}, got {args.clients!r}")
     rows = []
     with tempfile.TemporaryDirectory(prefix="live-probe-") as out_dir:
-        for clients in CLIENTS:
+        for clients in runs * args.repeat:
             print(f"real-time run of {args.duration:g} s, live clients: {clients} …", file=sys.stderr, flush=True)
             rows.append(asyncio.run(probe_run(args.duration, clients, out_dir, args.camera_frames)))
     os.makedirs(os.path.dirname(args.json) or ".", exist_ok=True)
