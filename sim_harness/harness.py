@@ -23,9 +23,9 @@ import yaml
 from firmware_py.config import Config, config_to_dict, load_config, with_changes
 from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
-from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
+from firmware_py.daemon.factory import build_camera, build_controller, build_devices, build_localizer
 from firmware_py.daemon.recorder import Recorder
-from firmware_py.daemon.session import open_session
+from firmware_py.daemon.session import open_session, start_live
 from firmware_py.daemon.states import State
 from firmware_py.daemon.timing import TickPacer
 from firmware_py.devices.maestro import JointCalibration
@@ -45,6 +45,7 @@ from sim_harness.perturb import (
 )
 from sim_harness.twins import Ax12aTwin, MaestroTwin
 from sim_harness.twins.camera import AsyncRenderedCamera, RenderedCamera
+from sim_harness.twins.realsense_twin import AsyncRealsenseTwinCamera, RealsenseTwinCamera
 
 DEFAULT_CONFIG = os.path.join(os.path.dirname(__file__), "configs", "harness.yaml")
 
@@ -75,14 +76,17 @@ class HarnessRun:
 
 def with_overrides(cfg: Config, controller: str | None = None, policy: str | None = None, path: str | None = None,
                    start=None, duration: float | None = None, faults: str | None = None,
-                   target_distance: float | None = None, perturb: str | None = None) -> Config:
+                   target_distance: float | None = None, perturb: str | None = None, camera: str | None = None,
+                   camera_frames: int | None = None) -> Config:
     """The config with the `python -m sim_harness run` flags (and the same keywords from code) set, validated
-    as the config file is (firmware_py.config.with_changes): a value out of its range is one ConfigError."""
+    as the config file is (firmware_py.config.with_changes): a value out of its range is one ConfigError.
+    `camera`: realsense, the twin behind librealsense; harness, the plain twin."""
     changes = {"controller.kind": controller or None,
                "controller.policy_file": os.path.abspath(policy) if policy else None, "task.path": path or None,
                "task.target_distance_m": target_distance,
                "harness.start": None if start is None else [float(v) for v in start], "harness.duration_s": duration,
-               "harness.faults": faults, "harness.perturb": perturb}  # "" faults / perturb: none, nominal
+               "harness.faults": faults, "harness.perturb": perturb,  # "" faults / perturb: none, nominal
+               "devices.camera.kind": camera, "logging.camera_every_n": camera_frames}
     given = {k: v for k, v in changes.items() if v is not None}
     if not given:
         return cfg
@@ -107,17 +111,20 @@ def _sim_calibrations(cfg: Config, zero_errors_rad: np.ndarray) -> list[JointCal
 
 class Harness:
     def __init__(self, cfg: Config, config_path: str, out_dir: str | None = None, record: bool = True,
-                 log_stream=None, realtime: bool = False, hil: dict[str, str] | None = None):
+                 log_stream=None, realtime: bool = False, hil: dict[str, str] | None = None,
+                 live: str | None = None):
         """`realtime`: the loop is paced at the tick rate on the wall clock (TickPacer, as the daemon paces
         itself on the robot) and frames are rendered in a worker process, arriving with the render time as
         latency (AsyncRenderedCamera); otherwise lock-step, as fast as it goes, deterministic.
         `hil`: device name → the real device's serial port (sim_harness.hil): a pass-through proxy instead of
-        the twin, the physics following what the device reports; implies real time."""
+        the twin, the physics following what the device reports; implies real time.
+        `live`: HOST:PORT of the live view (telemetry/live.py), else the config's logging.live."""
         if cfg.harness is None:
             raise ValueError(f"{cfg.source}: a harness config needs a `harness` section")
         self.cfg = cfg
         faults = parse_faults(cfg.harness.faults)  # a bad spec fails here, before anything is opened
         self.perturb = parse_perturb(cfg.harness.perturb)  # so does a bad --perturb
+        self.live = start_live(cfg, live) if record else None  # so does a live address already taken
         hil = dict(hil or {})
         _refuse_faults_on_real_devices(faults, hil)
         self._build_physics(cfg)
@@ -128,7 +135,8 @@ class Harness:
         self.realtime = realtime or bool(hil)  # a real device runs at its own pace
         self.camera = self._make_camera(cfg)
         controller = build_controller(cfg)
-        devices = build_devices(cfg, self.clock.now, camera=self.camera, pan_port=pan_port, joints_port=joints_port)
+        devices = build_devices(cfg, self.clock.now, camera=self._daemon_camera(cfg), pan_port=pan_port,
+                                joints_port=joints_port)
         rec, log = self._open_session(config_path, controller, record, out_dir, log_stream)
         self.daemon = Daemon(cfg, devices, controller, build_localizer(cfg), self.clock, rec, log)
         self.truth = Truth()
@@ -167,21 +175,33 @@ class Harness:
         return pan_port, joints_port
 
     def _make_camera(self, cfg: Config):
-        """The rendering camera twin: at the configured size and rate unless perturbed."""
-        camera_cls = AsyncRenderedCamera if self.realtime else RenderedCamera
-        # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
+        """The rendering camera twin: at the configured size and rate unless perturbed; behind a librealsense
+        software device for devices.camera.kind realsense (`--camera realsense`)."""
         cam = cfg.devices.camera  # the twin renders at the camera's size and rate
+        if cam.kind == "realsense":
+            camera_cls = AsyncRealsenseTwinCamera if self.realtime else RealsenseTwinCamera
+        else:
+            camera_cls = AsyncRenderedCamera if self.realtime else RenderedCamera
+        # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
         return camera_cls(self.model, self.data, self.idx.camera, cam.width, cam.height,
                           self.perturb.get("camera_fps", cam.fps), self.clock.now, seed=cfg.harness.seed,
                           latency_s=self.perturb.get("camera_latency_s", 0.0),
-                          pose_noise_m=self.perturb.get("pose_noise_m", 0.0))
+                          pose_noise_m=self.perturb.get("pose_noise_m", 0.0),
+                          exposure_ms=self.perturb.get("exposure_ms", 0.0))
+
+    def _daemon_camera(self, cfg: Config):
+        """What the daemon reads: the twin itself, or the real librealsense driver on the twin's device."""
+        if cfg.devices.camera.kind != "realsense":
+            return self.camera
+        self.camera.open()  # the twin renders from now on; the daemon opens the driver, which finds its device
+        return build_camera(cfg, self.clock.now, devices=self.camera, system_clock=self.camera.system_clock)
 
     def _open_session(self, config_path: str, controller, record: bool, out_dir: str | None, log_stream):
         """(recorder, log) for the daemon: a run directory's session when recording, else a null recorder."""
         if record:
             card = getattr(controller, "card", None)
-            self.session = open_session(self.cfg, self._config_copy(config_path), card,
-                                        run_root=out_dir, stream=log_stream or sys.stderr, clock_now=self.clock.now)
+            self.session = open_session(self.cfg, self._config_copy(config_path), card, run_root=out_dir,
+                                        stream=log_stream or sys.stderr, clock_now=self.clock.now, live=self.live)
         else:
             self.session = None
             self._log = structlog.get_logger("firmware_py")
@@ -306,6 +326,8 @@ class Harness:
 
     def close(self) -> None:
         self.daemon.dev.close_all()  # the camera twin too (its render worker, in real time)
+        if self.camera is not self.daemon.dev.camera:  # --camera realsense: the driver above, the twin here
+            self.camera.close()
         self.daemon.loc.close()
         for device in (self.pan_twin, self.bus_twin, *self.hil.values()):
             if device is not None:
@@ -344,9 +366,9 @@ def _open_hil_proxies(cfg: Config, hil: dict[str, str], link_dir: str) -> dict:
 
 
 def run_harness(config_path: str = DEFAULT_CONFIG, out_dir: str | None = None, record: bool = True,
-                realtime: bool = False, log_stream=None, **overrides) -> HarnessRun:
+                realtime: bool = False, log_stream=None, live: str | None = None, **overrides) -> HarnessRun:
     cfg = with_overrides(load_config(config_path), **overrides)
-    return Harness(cfg, config_path, out_dir, record, log_stream, realtime).run()
+    return Harness(cfg, config_path, out_dir, record, log_stream, realtime, live=live).run()
 
 
 def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:

@@ -103,6 +103,8 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
             return 0.0
 
     class SpyLocalizer:
+        last_detections = ()  # the Localizer's attribute the daemon hands to the recorder
+
         def __init__(self):
             self.pans = []
             self.pan = TurningPan()

@@ -246,6 +246,8 @@ class Daemon:
         self.stats.frames += 1
         self.stage = Stage.LOCALISATION
         fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
+        self.stage = Stage.TELEMETRY
+        self.rec.frame(frame, self.loc.last_detections, fix)  # references: encoded off the tick, if recorded
         if fix is not None:
             self.stats.fixes += 1
             self.new_fix = True

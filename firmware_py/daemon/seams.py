@@ -20,13 +20,15 @@ class Clock(Protocol):
 
 
 class TelemetrySink(Protocol):
-    """Where the daemon's records go (firmware_py/daemon/recorder.py): /tick, /event, /fault."""
+    """Where the daemon's records go (firmware_py/daemon/recorder.py): /tick, /event, /fault, camera frames."""
 
     def tick(self, msg: dict) -> None: ...
 
     def event(self, msg: dict) -> None: ...
 
     def fault(self, msg: dict) -> None: ...
+
+    def frame(self, frame: Frame, detections: list, fix: HeadPose | None) -> None: ...
 
     @property
     def degraded(self) -> bool: ...
