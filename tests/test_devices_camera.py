@@ -234,8 +234,8 @@ def test_the_daemons_camera_reconnects_with_the_configs_recovery_backoff():
     from firmware_py.daemon.factory import build_camera
 
     cfg = with_changes(load_config("firmware_py/configs/robot.yaml"), {
-        "recovery.retry_backoff_min_s": 0.05, "recovery.retry_backoff_max_s": 0.15,
-        "devices.camera.width": W, "devices.camera.height": H})
+        "recovery.retry_backoff_min_s": 0.05, "recovery.retry_backoff_max_s": 0.15, "devices.camera.kind": "v4l2",
+        "devices.camera.device": "/dev/video-fake", "devices.camera.width": W, "devices.camera.height": H})
     cam = build_camera(cfg, FakeClock())
     first, second = FakeCapture(period_s=0.001), FakeCapture(period_s=0.001)
     cam._factory = Factory(first, *[FakeCapture(opened=False) for _ in range(4)], second)  # the capture seam
