@@ -1,6 +1,8 @@
 """Fault injection for the harness: `--faults SPEC` parsed, scheduled on the simulated clock and applied to the
 twins, the camera and the controller before every daemon tick. Nothing here touches the daemon: it meets the
-faults through its real drivers, as it would on the robot. docs/faults.md has what the daemon does about each.
+faults through its real drivers, as it would on the robot; the two exceptions wrap a part the daemon holds, as a
+bug would sit inside it: `policy_nan` its controller, `bug` the part its stage names (BUG_SEAMS).
+docs/faults.md has what the daemon does about each.
 
 Spec: `KIND[:key=value,...]` joined by `;`, times in seconds of run time (the simulated clock), e.g.
 `camera_drop:rate=0.3;marker_occlusion:t=10-13;joint_bus_timeout:t=20-20.5;policy_nan:t=30`.
@@ -14,10 +16,13 @@ from __future__ import annotations
 import math
 import random
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from firmware_py.config import ConfigError
-from firmware_py.controllers.base import Controller, ControlOutput
+from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
+from firmware_py.daemon.stages import Stage
 from firmware_py.devices.dynamixel import ax12a_table as ax
 
 PAN_ERROR_BITS = {"overload": ax.ERR_OVERLOAD, "overheat": ax.ERR_OVERHEATING, "voltage": ax.ERR_INPUT_VOLTAGE}
@@ -36,7 +41,24 @@ KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
     "joint_bus_unplug": (("t",), (), "unplugs"),
     "policy_nan": (("t",), (), "NaN outputs"),
     "overrun": (("t", "ms"), (), "ticks delayed"),
+    "bug": (("stage", "t"), (), "exceptions raised"),
 }
+
+# bug:stage=… → the part of a harness's daemon whose method raises, and the method: each is what the daemon
+# calls in that stage of its tick (firmware_py.daemon.stages.Stage)
+BUG_SEAMS: dict[str, tuple[Callable[[Any], object], str]] = {
+    Stage.FRAME_READ.value: (lambda h: h.camera, "read_latest"),
+    Stage.LOCALISATION.value: (lambda h: h.daemon.loc, "update"),
+    Stage.CONTROLLER.value: (lambda h: h.daemon.controller, "act"),
+    Stage.GAIT.value: (lambda h: h.daemon.follower, "joint_command"),
+    Stage.JOINT_SEND.value: (lambda h: h.daemon.links.joints, "send"),
+    Stage.PAN_SEND.value: (lambda h: h.daemon.links.pan, "set_goal"),
+    Stage.TELEMETRY.value: (lambda h: h.daemon.rec, "tick"),
+}
+
+
+class InjectedBug(RuntimeError):
+    """What `bug:stage=…` raises: an exception of no kind the daemon handles, as a bug in that stage would."""
 
 
 class FaultSpecError(ConfigError):
@@ -53,6 +75,7 @@ class Fault:
     bit: str = ""
     ms: float = 0.0
     marker_id: int | None = None
+    stage: str = ""
     text: str = ""
 
     def active(self, t_s: float) -> bool:
@@ -96,56 +119,74 @@ def parse_faults(spec: str | None) -> list[Fault]:
         kind = kind.strip()
         if kind not in KINDS:
             raise _fail(part, f"unknown fault kind {kind!r} (accepted: {', '.join(KINDS)})")
-        required, optional, _ = KINDS[kind]
-        accepted = ", ".join(required + optional) or "none"
-        values: dict[str, str] = {}
-        for item in (a.strip() for a in args.split(",") if a.strip()):
-            key, eq, value = item.partition("=")
-            key = key.strip()
-            if not eq or not value.strip():
-                raise _fail(part, f"{item!r}: expected key=value (keys for {kind}: {accepted})")
-            if key not in required + optional:
-                raise _fail(part, f"unknown key {key!r} for {kind} (accepted: {accepted})")
-            values[key] = value.strip()
-        missing = [k for k in required if k not in values]
-        if missing:
-            raise _fail(part, f"{kind} needs {', '.join(k + '=' for k in missing)} (keys: {accepted})")
-        kw: dict = {"kind": kind, "text": part}
-        if "t" in values:
-            kw["t0_s"], kw["t1_s"], kw["point"] = _times(part, values["t"])
-        if "rate" in values:
-            kw["rate"] = _number(part, "rate", values["rate"], 0.0, 1.0)
-        if "ms" in values:
-            kw["ms"] = _number(part, "ms", values["ms"], 0.0, 10_000.0)
-        if "id" in values:
-            kw["marker_id"] = int(_number(part, "id", values["id"], 0, 586))
-        if "bit" in values:
-            if values["bit"] not in PAN_ERROR_BITS:
-                raise _fail(part, f"bit={values['bit']!r}: expected one of {', '.join(PAN_ERROR_BITS)}")
-            kw["bit"] = values["bit"]
+        kw: dict = {"kind": kind, "text": part, **_fault_fields(part, _key_values(part, kind, args))}
         if kind in ("camera_freeze", "marker_occlusion", "pan_timeout", "joint_bus_timeout", "overrun") and kw["point"]:
             raise _fail(part, f"{kind} needs an interval t=START-END")
         faults.append(Fault(**kw))
     return faults
 
 
+def _key_values(part: str, kind: str, args: str) -> dict[str, str]:
+    """The `key=value` items of one fault, each key one its kind accepts, every required one there."""
+    required, optional, _ = KINDS[kind]
+    accepted = ", ".join(required + optional) or "none"
+    values: dict[str, str] = {}
+    for item in (a.strip() for a in args.split(",") if a.strip()):
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not value.strip():
+            raise _fail(part, f"{item!r}: expected key=value (keys for {kind}: {accepted})")
+        if key not in required + optional:
+            raise _fail(part, f"unknown key {key!r} for {kind} (accepted: {accepted})")
+        values[key] = value.strip()
+    missing = [k for k in required if k not in values]
+    if missing:
+        raise _fail(part, f"{kind} needs {', '.join(k + '=' for k in missing)} (keys: {accepted})")
+    return values
+
+
+def _fault_fields(part: str, values: dict[str, str]) -> dict:
+    """The Fault fields of one fault's values, each checked against what it may be."""
+    kw: dict = {"point": False}
+    if "t" in values:
+        kw["t0_s"], kw["t1_s"], kw["point"] = _times(part, values["t"])
+    if "rate" in values:
+        kw["rate"] = _number(part, "rate", values["rate"], 0.0, 1.0)
+    if "ms" in values:
+        kw["ms"] = _number(part, "ms", values["ms"], 0.0, 10_000.0)
+    if "id" in values:
+        kw["marker_id"] = int(_number(part, "id", values["id"], 0, 586))
+    for key, choices in (("bit", PAN_ERROR_BITS), ("stage", BUG_SEAMS)):
+        if key in values:
+            if values[key] not in choices:
+                raise _fail(part, f"{key}={values[key]!r}: expected one of {', '.join(choices)}")
+            kw[key] = values[key]
+    return kw
+
+
 class NanController(Controller):
     """policy_nan: the daemon's controller, wrapped by the harness (the controller is behind an interface, so
-    this is injection, not a daemon change). At the chosen times its output is NaN."""
+    this is injection, not a daemon change). At the chosen times its output is NaN.
 
-    def __init__(self, inner: Controller, faults: list[Fault], clock):
+    Everything the daemon reads of a controller is delegated by name (no __getattr__: Controller's own class
+    attributes, such as `obs_layout`, would answer for the wrapped controller and misreport it)."""
+
+    def __init__(self, inner: Controller, faults: list[Fault], clock: Callable[[], float]):
         self.inner, self.faults, self.clock = inner, faults, clock
         self.name = inner.name
+        self.obs_layout = inner.obs_layout  # the observation the wrapped policy reads (its card's layout)
         self.fired: set[Fault] = set()
         self.nan_outputs = 0
 
-    def __getattr__(self, name):  # card, params, ... of the wrapped controller
-        return getattr(self.inner, name)
+    @property
+    def card(self) -> dict | None:
+        """The wrapped policy's model card (None for a controller without one)."""
+        return getattr(self.inner, "card", None)
 
     def reset(self) -> None:
         self.inner.reset()
 
-    def act(self, inp) -> ControlOutput:
+    def act(self, inp: ControlInput) -> ControlOutput:
         out = self.inner.act(inp)
         t = self.clock()
         due = [f for f in self.faults if (f.point and f not in self.fired and t + 1e-9 >= f.t0_s)
@@ -159,6 +200,35 @@ class NanController(Controller):
         return ControlOutput(gait_offset_rad=math.nan)
 
 
+class BugInjector:
+    """bug: the method the stage names (BUG_SEAMS) raises InjectedBug on its first call at or after t=A, or
+    on every call within t=A-B; the daemon's own method runs otherwise. Replaced on the instance only."""
+
+    def __init__(self, harness: Any, faults: list[Fault], clock: Callable[[], float]):
+        self.faults, self.clock = faults, clock
+        self.fired: set[Fault] = set()
+        self.raised = 0
+        for stage in sorted({f.stage for f in faults}):
+            part_of, method = BUG_SEAMS[stage]
+            part = part_of(harness)
+            setattr(part, method, self._raising(stage, getattr(part, method)))
+
+    def _raising(self, stage: str, original: Callable[..., Any]) -> Callable[..., Any]:
+        mine = [f for f in self.faults if f.stage == stage]
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            t = self.clock()
+            due = [f for f in mine if (f.point and f not in self.fired and t + 1e-9 >= f.t0_s)
+                   or (not f.point and f.active(t))]
+            if not due:
+                return original(*args, **kwargs)
+            self.fired.update(due)
+            self.raised += 1
+            raise InjectedBug(f"bug injected in stage {stage} at t = {t:.2f} s ({due[0].text})")
+
+        return call
+
+
 @dataclass
 class FaultScheduler:
     """Sets the fault hooks for the current simulated time; the harness calls apply() before each tick."""
@@ -169,6 +239,7 @@ class FaultScheduler:
     _active: set = field(default_factory=set)
     _unplugged_by_us: set = field(default_factory=set)
     _nan: NanController | None = None
+    _bugs: BugInjector | None = None
     delayed_ticks: int = 0
 
     def attach(self, harness) -> None:
@@ -181,6 +252,9 @@ class FaultScheduler:
         if nan:
             self._nan = NanController(harness.daemon.controller, nan, harness.clock.now)
             harness.daemon.controller = self._nan
+        bugs = [f for f in self.faults if f.kind == "bug"]
+        if bugs:  # after the NaN wrapper: a controller bug is raised from the controller the daemon holds
+            self._bugs = BugInjector(harness, bugs, harness.clock.now)
 
     def apply(self, t_s: float, harness) -> None:
         cam, pan, bus = harness.camera, harness.pan_twin, harness.bus_twin
@@ -247,6 +321,8 @@ class FaultScheduler:
                 out[kind] = self._nan.nan_outputs if self._nan else 0
             elif kind == "overrun":
                 out[kind] = self.delayed_ticks
+            elif kind == "bug":
+                out[kind] = self._bugs.raised if self._bugs else 0
             else:
                 out[kind] = self.onsets[kind]
         return out

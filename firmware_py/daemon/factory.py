@@ -49,19 +49,20 @@ def build_joints(cfg: Config, port: str | None = None):
 
 def build_camera(cfg: Config, clock, **realsense_seams):
     """The configured camera's driver. `realsense_seams` (the harness's software device): `devices=`, where the
-    driver finds cameras, and `system_clock=`, the clock librealsense's global timestamps are on."""
-    c = cfg.devices.camera
+    driver finds cameras, and `system_clock=`, the clock librealsense's global timestamps are on. Either driver
+    reconnects with the config's recovery.retry_backoff_* (as the servo links do)."""
+    c, rc = cfg.devices.camera, cfg.recovery
     if c.kind == "harness":
         raise ConfigError(f"{cfg.source}: devices.camera.kind: 'harness' exists only under "
                           "`python -m sim_harness run`; use realsense or v4l2 on the robot")
     if c.kind == "realsense":
-        rc = cfg.recovery
         return RealsenseCamera(c.device, width=c.width, height=c.height, fps=c.fps, exposure_ms=c.exposure_ms,
                                gain=c.gain, gyro_hz=c.gyro_hz, clock=clock, silence_timeout_s=c.timeout_s,
                                reconnect_backoff_s=(rc.retry_backoff_min_s, rc.retry_backoff_max_s),
                                **realsense_seams)
     device = int(c.device) if c.device.isdigit() else c.device  # an index or a /dev/video path
-    return V4l2Camera(device, width=c.width, height=c.height, fps=c.fps, fourcc=c.fourcc, clock=clock)
+    return V4l2Camera(device, width=c.width, height=c.height, fps=c.fps, fourcc=c.fourcc, clock=clock,
+                      reconnect_backoff_s=(rc.retry_backoff_min_s, rc.retry_backoff_max_s))
 
 
 def build_devices(cfg: Config, clock, camera=None, pan_port: str | None = None,

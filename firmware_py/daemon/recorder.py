@@ -40,6 +40,11 @@ class Recorder:
                        live_subscriptions=s.subscriptions, live_cpu_s=round(s.cpu_s, 3))
         return out
 
+    @property
+    def degraded(self) -> bool:
+        """Telemetry stopped (a full disk, or a failure in the writer's thread): control goes on without it."""
+        return self.writer is not None and bool(self.writer.degraded)
+
     def tick(self, msg: dict) -> None:
         if self.writer is not None:
             self.writer.write("/tick", msg["t_s"], msg)

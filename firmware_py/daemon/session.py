@@ -2,7 +2,6 @@
 one place for the robot (`python -m firmware_py run`) and the harness (`python -m sim_harness run`)."""
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 import sys
@@ -14,7 +13,7 @@ from pathlib import Path
 import structlog
 
 from firmware_py import strict_json
-from firmware_py.config import Config
+from firmware_py.config import Config, with_changes
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.paths import Circle, PathSpecError, parse_path
 from firmware_py.telemetry import foxglove as fox
@@ -43,11 +42,10 @@ class Session:
 
 
 def with_logging_overrides(cfg: Config, live: str | None = None, camera_every_n: int | None = None) -> Config:
-    """The config with the --live and --camera-frames flags applied (None: the config's own value)."""
-    lg = cfg.logging
-    return cfg.replace(logging=dataclasses.replace(
-        lg, live=lg.live if live is None else live,
-        camera_every_n=lg.camera_every_n if camera_every_n is None else camera_every_n))
+    """The config with the --live and --camera-frames flags applied (None: the config's own value), validated
+    as the config file is (firmware_py.config.with_changes)."""
+    changes = {k: v for k, v in (("logging.live", live), ("logging.camera_every_n", camera_every_n)) if v is not None}
+    return with_changes(cfg, changes, "--live / --camera-frames") if changes else cfg
 
 
 def start_live(cfg: Config, address: str | None = None) -> LiveFeed | None:
