@@ -3,8 +3,12 @@
 A section that a domain module consumes *is* that module's dataclass (gait: firmware_py.gait.GaitParams,
 reward: RewardParams, controller.los: LosParams, localization.estimator: EstimatorTuning,
 devices.joints.channels: JointCalibration, devices.pan: a PanCalibration with the link settings); the
-sections only the daemon and the harness read are declared here. Every field's range and choices are its
-`firmware_py.schema.spec` metadata, which the loader below checks.
+sections only the daemon reads are declared here, and the rules across sections. Every field's range and
+choices are its `firmware_py.schema.spec` metadata, which the generic loader (firmware_py.config_loader) checks.
+
+The sections only the harness and the training environments read (`sim`, `harness`) are not the robot's: they
+are declared in sim_harness/config.py, which adds them to the schema when sim_harness is imported
+(`extend_schema`). Without it, a config that holds them is refused (an unknown key); the robot's configs do not.
 
 Every error is one line naming the file, the key and what was expected (ConfigError); the CLI prints it and
 exits with code 2. Every relative path in a config (the schema's path fields: `spec(relpath=True)` or
@@ -18,14 +22,13 @@ harness.yaml). The merged mapping goes through the one validation, and so does a
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
-import math
 import os
-import types
-import typing
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Self
 
+from firmware_py.config_loader import ConfigError, SchemaLoader, as_dict, expand, read_tree
 from firmware_py.controllers.los import LosParams
 from firmware_py.devices.dynamixel.pan_mount import PanCalibration
 from firmware_py.devices.maestro.channels import JointCalibration
@@ -33,14 +36,9 @@ from firmware_py.gait import GaitParams
 from firmware_py.localization.estimator import EstimatorTuning
 from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.reward import RewardParams
-from firmware_py.schema import FieldError, describe, out_of_spec
+from firmware_py.schema import FieldError
 from firmware_py.schema import spec as _f
 from firmware_py.telemetry.live import LIVE_ADDRESS_FORMAT, parse_live_address
-from firmware_py.yaml_file import read_yaml_file
-
-
-class ConfigError(ValueError):
-    """A bad config: the message is the one line the user sees."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -198,66 +196,6 @@ class RecoveryCfg:
 
 
 @dataclass(frozen=True, kw_only=True)
-class RandomizationCfg:
-    """Training only: each perturbation knob (sim_harness/perturb.py) is drawn per episode uniformly
-    from [low, high]. The field's lo/hi is the knob's physically allowed range, which every value (a range here,
-    a `--perturb` value in the harness) must lie in; sim_harness.perturb reads it from here, so it is written
-    once. Scales are 1 = nominal."""
-
-    enabled: bool = _f(default=False)
-    lateral_friction: list[float] = _f(0.05, 3.0, default=[1.0, 1.0])  # × sideways wheel μ (1.0)
-    axial_friction: list[float] = _f(0.1, 10.0, default=[1.0, 1.0])  # × rolling μ along the module (0.02)
-    mass: list[float] = _f(0.25, 4.0, default=[1.0, 1.0])  # × every module's mass (and inertia)
-    servo_speed: list[float] = _f(0.1, 3.0, default=[1.0, 1.0])  # × joint servo no-load speed (7.5 rad/s)
-    servo_torque: list[float] = _f(0.1, 3.0, default=[1.0, 1.0])  # × joint servo stall torque (1.6 N·m)
-    joint_zero_error_rad: list[float] = _f(0.0, 0.3, default=[0.0, 0.0])  # largest |true − commanded zero|
-    camera_latency_s: list[float] = _f(0.0, 0.5, default=[0.0, 0.0])  # exposure to arrival at the daemon
-    camera_fps: list[float] = _f(1.0, 60.0, default=[10.0, 10.0])  # frames per second
-    pose_noise_m: list[float] = _f(0.0, 0.2, default=[0.0, 0.0])  # σ of each fix's head x and y
-
-
-@dataclass(frozen=True, kw_only=True)
-class SimCfg:
-    """Training and harness only: episodes and the paper's path ranges (section 3.1)."""
-
-    episode_max_s: float = _f(1.0, 3600.0)
-    off_track_m: float = _f(0.1, 100.0)  # an episode ends when |d_p| exceeds this
-    line_y_m: list[float] = _f(default=[-1.5, 1.5])
-    sine_a_m: list[float] = _f(default=[0.2, 1.0])
-    sine_w_rad_m: list[float] = _f(default=[1.5708, 3.1416])
-    sine_phi_m: list[float] = _f(default=[-1.5, 1.5])
-    circle_r_m: list[float] = _f(default=[1.5, 3.0])
-    target_distance_m: list[float] = _f(default=[4.0, 5.0])
-    # Where episodes start (sim_harness/envs/tasks.py): "paper" = (0, 0) heading +x (circles: near the path,
-    # their centre has no closest point); "around_path" = start_offset_m to the side of the path's point near
-    # x = 0, heading start_heading_rad off its tangent.
-    start: str = _f(choices=("paper", "around_path"), default="paper")
-    start_offset_m: list[float] = _f(default=[-2.0, 2.0])
-    start_heading_rad: list[float] = _f(default=[-3.1416, 3.1416])
-    randomization: RandomizationCfg = field(default_factory=RandomizationCfg)  # per-episode perturbations
-
-
-@dataclass(frozen=True, kw_only=True)
-class MaestroBoardCfg:
-    """Harness only: the simulated Maestro's Control Center settings (the twin's defaults are the factory's)."""
-
-    channel_min_us: float = _f(500.0, 2500.0, default=992.0)  # every channel's Min; factory 992
-    channel_max_us: float = _f(500.0, 2500.0, default=2000.0)  # every channel's Max; factory 2000
-    on_error: str = _f(choices=("off", "ignore", "go_to"), default="off")  # "On startup or error"; factory off
-    home_us: float = _f(500.0, 2500.0, default=1500.0)  # the "go_to" position
-
-
-@dataclass(frozen=True, kw_only=True)
-class HarnessCfg:
-    start: list[float] = _f(default=[0.0, 0.0, 0.0])  # x_m, y_m, yaw_rad of the head
-    duration_s: float = _f(0.1, 36000.0)
-    seed: int = _f(0, 2**31 - 1)
-    faults: str = _f(default="")
-    perturb: str = _f(default="")  # perturbation knobs KEY=VALUE,... (sim_harness/perturb.py); "" = nominal
-    maestro_board: MaestroBoardCfg | None = None  # None: the factory settings (992..2000 µs, off on error)
-
-
-@dataclass(frozen=True, kw_only=True)
 class Config:
     robot: RobotCfg
     gait: GaitParams
@@ -272,108 +210,59 @@ class Config:
     devices: DevicesCfg
     logging: LoggingCfg
     recovery: RecoveryCfg = field(default_factory=RecoveryCfg)
-    sim: SimCfg | None = None
-    harness: HarnessCfg | None = None
-    source: str = ""  # the file it came from
+    source: str = field(default="", metadata={"not_a_key": True})  # the file it came from
 
     @property
     def ticks_per_policy_step(self) -> int:
         return round(self.rates.policy_period_s * self.rates.tick_hz)
 
-    def replace(self, **sections) -> Config:
-        return dataclasses.replace(self, **sections)
+    def replace(self, **sections: object) -> Self:
+        return dataclasses.replace(self, **sections)  # type: ignore[arg-type]  # the names are checked at run time
 
 
-class _Loader:
-    def __init__(self, source: str, require_files: bool = True, label: str | None = None):
-        """`label`: how messages name the config (default `source`; a config over another names both)."""
-        self.source = source
-        self.label = label or source
-        self.require_files = require_files
-        self.loaded: dict[str, object] = {}  # dotted key → value, for the fields copied from another section
-
-    def fail(self, key: str, expected: str, got) -> typing.NoReturn:
-        raise ConfigError(f"{self.label}: {key}: expected {expected}, got {got!r}")
-
-    def build(self, cls, data, prefix: str):
-        if not isinstance(data, dict):
-            self.fail(prefix or "(top level)", f"a mapping of {cls.__name__}", data)
-        hints = typing.get_type_hints(cls)
-        own = [f for f in fields(cls) if f.name != "source" and not f.metadata.get("copied_from")]
-        names = {f.name for f in own}
-        unknown = sorted(set(data) - names, key=str)  # YAML keys may be numbers too
-        if unknown:
-            self.fail(f"{prefix}{unknown[0]}", f"one of the keys {', '.join(sorted(names))}", unknown[0])
-        values = {f.name: self.loaded[f.metadata["copied_from"]]
-                  for f in fields(cls) if f.metadata.get("copied_from")}
-        for f in own:
-            values[f.name] = self.field_value(f, hints[f.name], data, prefix)
-            self.loaded[prefix + f.name] = values[f.name]
-        try:
-            return cls(**values)
-        except FieldError as exc:  # a rule across fields of a domain dataclass (its __post_init__)
-            self.fail(prefix + exc.name, exc.expected, exc.got)
-
-    def field_value(self, f: dataclasses.Field, typ, data: dict, prefix: str):
-        key = f"{prefix}{f.name}"
-        if f.name in data:
-            return self.value(typ, f.metadata, data[f.name], key)
-        if not f.metadata.get("required"):
-            optional = type(None) in typing.get_args(typ)
-            if f.default is not dataclasses.MISSING and (f.default is not None or optional):
-                return f.default
-            if f.default_factory is not dataclasses.MISSING:
-                return f.default_factory()
-        raise ConfigError(f"{self.label}: {key}: missing (expected {describe(f.metadata, typ)})")
-
-    def value(self, typ, meta, raw, key):
-        origin = typing.get_origin(typ)
-        if origin in (typing.Union, types.UnionType):
-            inner = next(a for a in typing.get_args(typ) if a is not type(None))
-            return None if raw is None else self.value(inner, meta, raw, key)
-        if dataclasses.is_dataclass(typ):
-            return self.build(typ, raw, key + ".")
-        if origin is list:
-            (item,) = typing.get_args(typ)
-            if not isinstance(raw, list):
-                self.fail(key, "a list", raw)
-            return [self.value(item, meta if not dataclasses.is_dataclass(item) else {}, v, f"{key}[{i}]")
-                    for i, v in enumerate(raw)]
-        return self.scalar(typ, meta or {}, raw, key)
-
-    def scalar(self, typ, meta, raw, key):
-        if typ is bool:
-            if not isinstance(raw, bool):
-                self.fail(key, "true or false", raw)
-            return raw
-        if typ in (int, float):
-            val = self.number(typ, meta, raw, key)
-        elif typ is str:
-            if not isinstance(raw, (str, int)):
-                self.fail(key, "a string", raw)
-            val = str(raw)
-        else:  # pragma: no cover - schema bug
-            raise TypeError(typ)
-        if out_of_spec(meta, val):
-            self.fail(key, describe(meta, typ), raw)
-        if meta.get("file") and val and self.require_files and not os.path.isfile(val):  # made absolute before
-            raise ConfigError(f"{self.label}: {key}: file not found: {val}")
-        return val
-
-    def number(self, typ, meta, raw, key):
-        ok = isinstance(raw, (int, float)) and not isinstance(raw, bool) and (typ is float or isinstance(raw, int))
-        if not ok:
-            self.fail(key, describe(meta, typ), raw)
-        try:
-            val = typ(raw)
-        except OverflowError:  # an integer too large for a float
-            self.fail(key, describe(meta, typ), raw)
-        if typ is float and not math.isfinite(val):  # .nan / .inf: no key of the schema means anything by them
-            self.fail(key, "a finite " + describe(meta, typ), raw)
-        return val
 
 
-def _cross_checks(cfg: Config, ld: _Loader) -> None:
+# The rules across sections a package adds, run after the robot's own (sim_harness.config's `sim` and `harness`).
+SectionCheck = Callable[[Any, SchemaLoader], None]
+
+
+@dataclass
+class _Schema:
+    root: type[Config] = Config
+    checks: tuple[SectionCheck, ...] = ()
+
+
+_schema = _Schema()
+
+
+def extend_schema(root: type[Config], check: SectionCheck) -> None:
+    """Sections the robot's package does not know (sim_harness's `sim` and `harness`, declared in sim_harness/
+    config.py): `root`, a subclass of Config with them as fields, is what every config loads into from then on,
+    and `check(cfg, loader)` runs after the robot's own rules (it reports through `loader.fail`). Calling it
+    again with the same root does nothing. Without it a config holding those sections is refused (unknown key)."""
+    if root is _schema.root:
+        return
+    if not issubclass(root, _schema.root):
+        raise TypeError(f"{root.__name__} must extend {_schema.root.__name__}, the config schema so far")
+    _schema.root, _schema.checks = root, (*_schema.checks, check)
+
+
+def schema_root() -> type[Config]:
+    """The dataclass a config loads into: Config, or the subclass a package registered (extend_schema)."""
+    return _schema.root
+
+
+def _cross_checks(cfg: Config, ld: SchemaLoader) -> None:
+    _check_rates_task_controller(cfg, ld)
+    _check_ordered_limits(cfg, ld)
+    if len(cfg.devices.joints.channels) != cfg.robot.n_joints:
+        ld.fail("devices.joints.channels", f"{cfg.robot.n_joints} channels, one per joint",
+                f"{len(cfg.devices.joints.channels)} channels")
+    for check in _schema.checks:
+        check(cfg, ld)
+
+
+def _check_rates_task_controller(cfg: Config, ld: SchemaLoader) -> None:
     ticks = cfg.rates.policy_period_s * cfg.rates.tick_hz
     if abs(ticks - round(ticks)) > 1e-6 or round(ticks) < 1:
         ld.fail("rates.policy_period_s", f"a whole number of ticks at {cfg.rates.tick_hz} Hz", cfg.rates.policy_period_s)
@@ -386,6 +275,10 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
                           " (needed when controller.kind is policy)")
     if cfg.controller.kind == "los" and cfg.controller.los is None:
         raise ConfigError(f"{ld.label}: controller.los: missing (expected lookahead_m, kp, kd_s)")
+
+
+def _check_ordered_limits(cfg: Config, ld: SchemaLoader) -> None:
+    """Pairs of limits in their order, and the camera's exposure within its frame."""
     if cfg.reward.d2_m < cfg.reward.d1_m:
         ld.fail("reward.d2_m", f"≥ reward.d1_m = {cfg.reward.d1_m}", cfg.reward.d2_m)
     _check_camera(cfg.devices.camera, ld)
@@ -395,61 +288,18 @@ def _cross_checks(cfg: Config, ld: _Loader) -> None:
         ld.fail("localization.fix_stop_after_s", "≥ localization.fix_slow_after_s", cfg.localization.fix_stop_after_s)
     if cfg.gait.amplitude_rad + cfg.gait.offset_limit_rad > cfg.robot.joint_limit_rad + 1e-9:
         ld.fail("gait.offset_limit_rad", "≤ robot.joint_limit_rad − gait.amplitude_rad", cfg.gait.offset_limit_rad)
-    chans = cfg.devices.joints.channels
-    if len(chans) != cfg.robot.n_joints:
-        ld.fail("devices.joints.channels", f"{cfg.robot.n_joints} channels, one per joint", f"{len(chans)} channels")
-    if cfg.harness is not None and len(cfg.harness.start) != 3:
-        ld.fail("harness.start", "[x_m, y_m, yaw_rad]", cfg.harness.start)
-    for i, (lo, hi) in enumerate(_ranges(cfg.sim, ld.label)):
-        if lo > hi:
-            ld.fail(f"sim.{_RANGE_KEYS[i]}", "[low, high] with low ≤ high", [lo, hi])
-    _check_randomization(cfg.sim, ld)
 
 
-def _check_camera(cam: CameraDevCfg, ld: _Loader) -> None:
+def _check_camera(cam: CameraDevCfg, ld: SchemaLoader) -> None:
     """A realsense exposure must fit in one frame period (the sensor would lower the frame rate instead)."""
     if cam.kind == "realsense" and cam.exposure_ms > 1000.0 / cam.fps:
         ld.fail("devices.camera.exposure_ms", f"≤ the frame period {1000.0 / cam.fps:g} ms", cam.exposure_ms)
 
 
-_RANGE_KEYS = ("line_y_m", "sine_a_m", "sine_w_rad_m", "sine_phi_m", "circle_r_m", "target_distance_m")
-
-
-def _ranges(sim: SimCfg | None, sim_source: str = "<config>"):
-    if sim is None:
-        return []
-    out = []
-    for key in _RANGE_KEYS:
-        pair = getattr(sim, key)
-        if len(pair) != 2:
-            raise ConfigError(f"{sim_source}: sim.{key}: expected [low, high], got {pair!r}")
-        out.append(tuple(pair))
-    return out
-
-
-RANDOMIZATION_KEYS = tuple(f.name for f in fields(RandomizationCfg) if f.name != "enabled")
-
-
-def allowed_range(knob: str) -> tuple[float, float]:
-    """The physically allowed [lo, hi] of a perturbation knob (the RandomizationCfg field's limits)."""
-    meta = {f.name: f.metadata for f in fields(RandomizationCfg)}[knob]
-    return float(meta["lo"]), float(meta["hi"])
-
-
-def _check_randomization(sim: SimCfg | None, ld: _Loader) -> None:
-    """Each knob's range is [low, high] with low ≤ high (each end is already checked against the allowed range)."""
-    if sim is None:
-        return
-    for key in RANDOMIZATION_KEYS:
-        pair = getattr(sim.randomization, key)
-        if len(pair) != 2 or pair[0] > pair[1]:
-            ld.fail(f"sim.randomization.{key}", "[low, high] with low ≤ high", pair)
-
-
 def load_config_dict(data: dict, source: str = "<dict>", require_files: bool = True) -> Config:
     """Validate a config mapping as if read from the file `source` (its relative paths from that file's folder,
     its `extends` applied)."""
-    data, files = _expanded(data, source, (os.path.abspath(source),))
+    data, files = expand(data, source, _schema.root, (os.path.abspath(source),))
     return _validated(data, source, require_files, _label(files))
 
 
@@ -458,15 +308,15 @@ def load_config(path: str, require_files: bool = True) -> Config:
     message on any problem.
 
     require_files=False skips only the checks that the files it names exist (calibration writes some of them)."""
-    data, files = _read_tree(path, ())
+    data, files = read_tree(path, _schema.root)
     return _validated(data, path, require_files, _label(files))
 
 
 def read_config_tree(path: str) -> dict:
     """The whole mapping a config file describes, as load_config validates it: its keys over those of the file it
     `extends` (and so on), every relative path made absolute from the folder of the file that names it."""
-    data, _ = _read_tree(path, ())
-    return data
+    data, _ = read_tree(path, _schema.root)
+    return data  # type: ignore[return-value]  # a mapping, or what load_config refuses in one line
 
 
 def with_changes(cfg: Config, changes: dict[str, object], why: str = "overrides") -> Config:
@@ -476,7 +326,7 @@ def with_changes(cfg: Config, changes: dict[str, object], why: str = "overrides"
     data = config_to_dict(cfg)
     for dotted, value in changes.items():
         *sections, name = dotted.split(".")
-        node = data
+        node: object = data
         for section in sections:
             node = node.setdefault(section, {}) if isinstance(node, dict) else None
         if not isinstance(node, dict):
@@ -485,9 +335,9 @@ def with_changes(cfg: Config, changes: dict[str, object], why: str = "overrides"
     return _validated(data, cfg.source, True, f"{cfg.source} with {why}")
 
 
-def _validated(data, source: str, require_files: bool, label: str) -> Config:
-    ld = _Loader(source, require_files, label)
-    cfg = ld.build(Config, data, "")
+def _validated(data: object, source: str, require_files: bool, label: str) -> Config:
+    ld = SchemaLoader(source, require_files, label)
+    cfg = ld.build(_schema.root, data, "")
     cfg = dataclasses.replace(cfg, source=source)
     _cross_checks(cfg, ld)
     return cfg
@@ -498,81 +348,6 @@ def _label(files: list[str]) -> str:
     return files[0] if len(files) == 1 else f"{files[0]} (over {', '.join(files[1:])})"
 
 
-EXTENDS = "extends"
-
-
-def _read_tree(path: str, chain: tuple[str, ...]) -> tuple[object, list[str]]:
-    if not os.path.isfile(path):
-        raise ConfigError(f"{path}: config file not found")
-    data = read_yaml_file(path, lambda problem: ConfigError(f"{path}: {problem}"), "a YAML config")
-    return _expanded(data, path, (*chain, os.path.abspath(path)))
-
-
-def _expanded(data, source: str, chain: tuple[str, ...]) -> tuple[object, list[str]]:
-    """`data` (from `source`) with its paths resolved and its `extends` applied; and the files it came from."""
-    if not isinstance(data, dict):
-        return data, [source]  # the loader says what was expected
-    data = copy.deepcopy(data)
-    folder = os.path.dirname(os.path.abspath(source))
-    _resolve_paths(data, Config, folder)
-    base = data.pop(EXTENDS, None)
-    if base is None:
-        return data, [source]
-    if not isinstance(base, str) or not base:
-        raise ConfigError(f"{source}: {EXTENDS}: expected the path of the config this one changes, got {base!r}")
-    base_path = os.path.normpath(os.path.join(folder, base))
-    if os.path.abspath(base_path) in chain:
-        raise ConfigError(f"{source}: {EXTENDS}: {base_path} extends this file again (a loop)")
-    if not os.path.isfile(base_path):
-        raise ConfigError(f"{source}: {EXTENDS}: file not found: {base_path}")
-    base_data, files = _read_tree(base_path, chain)
-    if not isinstance(base_data, dict):
-        raise ConfigError(f"{base_path}: (top level): expected a mapping of Config, got {base_data!r}")
-    return _overlay(base_data, data), [source, *files]
-
-
-def _overlay(base: dict, top: dict) -> dict:
-    """`top` over `base`: mappings merged key by key; anything else in `top` replaces."""
-    out = dict(base)
-    for key, value in top.items():
-        out[key] = _overlay(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
-    return out
-
-
-def _resolve_paths(raw, cls, folder: str) -> None:
-    """In place: every relative path in `raw` (a YAML mapping for the dataclass `cls`) at a path field of the
-    schema, made absolute from `folder`. Anything the schema does not expect is left to the loader to refuse."""
-    if not isinstance(raw, dict) or not dataclasses.is_dataclass(cls):
-        return
-    hints = typing.get_type_hints(cls)
-    for f in fields(cls):
-        value = raw.get(f.name)
-        typ = _without_none(hints[f.name])
-        if f.metadata.get("relpath") and isinstance(value, str) and value and not os.path.isabs(value):
-            raw[f.name] = os.path.normpath(os.path.join(folder, value))
-        elif typing.get_origin(typ) is list and isinstance(value, list):
-            for item in value:
-                _resolve_paths(item, typing.get_args(typ)[0], folder)
-        else:
-            _resolve_paths(value, typ, folder)
-
-
-def _without_none(typ):
-    if typing.get_origin(typ) in (typing.Union, types.UnionType):
-        return next(a for a in typing.get_args(typ) if a is not type(None))
-    return typ
-
-
 def config_to_dict(cfg: Config) -> dict:
     """The YAML mapping `load_config_dict` reads back (copied fields are left out: their section owns them)."""
-    data = _as_dict(cfg)
-    data.pop("source", None)
-    return {k: v for k, v in data.items() if v is not None}
-
-
-def _as_dict(obj):
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _as_dict(getattr(obj, f.name)) for f in fields(obj) if not f.metadata.get("copied_from")}
-    if isinstance(obj, list):
-        return [_as_dict(v) for v in obj]
-    return obj
+    return {k: v for k, v in as_dict(cfg).items() if v is not None}

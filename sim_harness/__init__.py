@@ -1,9 +1,12 @@
 """The MuJoCo harness: the simulated robot, the training environments and the device twins.
 
-Importing it registers the Gymnasium ids SnakeHierarchical-v0 and SnakeEndToEnd-v0. Gymnasium is imported
-lazily so that the twins (which the harness needs) do not pull it in.
+Importing it registers the Gymnasium ids SnakeHierarchical-v0 and SnakeEndToEnd-v0 and the config's `sim` and
+`harness` sections (sim_harness/config.py). Gymnasium is imported lazily so that the twins (which the harness
+needs) do not pull it in.
 """
 import os
+
+import sim_harness.config  # noqa: F401 - registers the sim and harness sections with firmware_py.config
 
 # Headless by default: MuJoCo picks its GL backend at first import, and this harness renders offscreen.
 os.environ.setdefault("MUJOCO_GL", "egl")

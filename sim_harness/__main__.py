@@ -17,11 +17,12 @@ from firmware_py.cli_args import (
     live_address,
     non_negative_int,
 )
-from firmware_py.config import HarnessCfg, TaskCfg, load_config
+from firmware_py.config import TaskCfg, load_config
 from firmware_py.daemon.signals import install_stop_handlers
 from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.sdnotify import Notifier
 from firmware_py.telemetry.live import LiveUnavailable
+from sim_harness.config import HarnessCfg
 from sim_harness.faults import FaultSpecError
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 from sim_harness.hil import HilSpecError, parse_hil_spec

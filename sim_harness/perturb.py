@@ -14,7 +14,7 @@ What each knob changes:
 - `exposure_ms` (HARNESS_KNOBS, the harness only: not a training range, since the environments render no
   frames): the camera twin blurs each frame along its image motion over this exposure.
 
-A knob's physically allowed range is the limit of its field in firmware_py.config.RandomizationCfg (one
+A knob's physically allowed range is the limit of its field in sim_harness.config.RandomizationCfg (one
 place: the config validates its ranges against it, `parse_perturb` validates values against it).
 """
 from __future__ import annotations
@@ -27,8 +27,9 @@ from dataclasses import dataclass, fields
 import mujoco
 import numpy as np
 
-from firmware_py.config import RANDOMIZATION_KEYS, CameraDevCfg, ConfigError, allowed_range
+from firmware_py.config import CameraDevCfg, ConfigError
 from sim_harness import model as sim
+from sim_harness.config import RANDOMIZATION_KEYS, allowed_range
 
 
 class PerturbError(ConfigError):

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_py.config import SimCfg
 from firmware_py.paths import parse_path
+from sim_harness.config import SimCfg
 
 PATH_KINDS = ("line", "sine", "circle")
 MIN_CENTRE_DISTANCE_M = 0.5  # a circle start this near its centre would make s ill-defined
