@@ -16,7 +16,7 @@ from firmware_py.devices.maestro import JointCalibration, MaestroJointBus
 from firmware_py.devices.maestro import protocol as mp
 from sim_harness.faults import KINDS, FaultSpecError, parse_faults
 from sim_harness.twins import Ax12aTwin, MaestroTwin
-from sim_harness.twins.ax12a_twin import INST_PING, instruction_packet
+from sim_harness.twins.ax12a_wire import INST_PING, instruction_packet
 from sim_harness.twins.maestro_twin import ROBOT_BOARD
 
 REPO = Path(__file__).resolve().parents[1]

@@ -7,13 +7,8 @@ import dynamixel_sdk as dxl
 import pytest
 import serial
 
-from sim_harness.twins.ax12a_twin import (
-    INST_ACTION,
-    INST_READ,
-    INST_REG_WRITE,
-    Ax12aTwin,
-    instruction_packet,
-)
+from sim_harness.twins.ax12a_twin import Ax12aTwin
+from sim_harness.twins.ax12a_wire import INST_ACTION, INST_READ, INST_REG_WRITE, instruction_packet
 
 ADDR_MODEL, ADDR_ID, ADDR_RETURN_DELAY, ADDR_CW_LIMIT, ADDR_CCW_LIMIT = 0, 3, 5, 6, 8
 ADDR_STATUS_RETURN_LEVEL, ADDR_TORQUE_ENABLE, ADDR_GOAL, ADDR_SPEED = 16, 24, 30, 32

@@ -1,7 +1,10 @@
 """Hardware in the loop: `sim_harness run --hil pan=PORT[,joints=PORT]` (docs/harness.md)."""
 from __future__ import annotations
 
-from .proxy import Ax12aWatcher, MaestroWatcher, SerialProxy
+from sim_harness.twins.ax12a_wire import Ax12aWatcher
+from sim_harness.twins.maestro_wire import MaestroWatcher
+
+from .proxy import SerialProxy
 
 HIL_DEVICES = ("pan", "joints")
 

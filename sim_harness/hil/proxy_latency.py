@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from firmware_py.devices.dynamixel import Ax12aPanAxis
-from sim_harness.hil.proxy import Ax12aWatcher, SerialProxy
+from sim_harness.hil import Ax12aWatcher, SerialProxy
 from sim_harness.twins import Ax12aTwin
 
 

@@ -1,7 +1,7 @@
 """AX-12A twin: Dynamixel Protocol 1.0 on a pty, backed by the control table in firmware_py.
 
-Packets: FF FF id length instruction params… checksum, checksum = ~(id + length + instruction + params).
-The twin answers from its own thread, because the SDK blocks waiting for the status packet.
+The packets are framed by twins/ax12a_wire.py (FF FF id length instruction params… checksum), which the HIL
+proxy's watcher reads the wire with too. The twin answers from its own thread, because the SDK blocks waiting for the status packet.
 
 Simulator side (thread-safe): goal_angle_rad / moving_speed_rad_s / torque_enabled to apply, and
 set_present(...) to feed back the simulated state. Angles are in the head frame through the twin's own
@@ -33,68 +33,22 @@ import time
 from firmware_py.devices.dynamixel import ax12a_table as ax
 from firmware_py.devices.dynamixel.pan_mount import PanCalibration
 
+from .ax12a_wire import (
+    BROADCAST_ID,
+    INST_ACTION,
+    INST_PING,
+    INST_READ,
+    INST_REG_WRITE,
+    INST_RESET,
+    INST_SYNC_WRITE,
+    INST_WRITE,
+    Protocol1Framer,
+    checksum,
+)
 from .pty_twin import PtyTwin
 
-INST_PING, INST_READ, INST_WRITE, INST_REG_WRITE, INST_ACTION, INST_RESET = 1, 2, 3, 4, 5, 6
-INST_SYNC_WRITE = 0x83
-BROADCAST_ID = 0xFE
-# A partial packet older than this is discarded when new bytes arrive, so a corrupted length byte cannot
-# make the servo swallow the packets that follow (at 1 Mbps a whole packet takes well under 1 ms; the margin
-# covers a twin thread that waits for the GIL between two reads of one packet).
-RX_PACKET_TIMEOUT_S = 0.05
 T = ax.CONTROL_TABLE
 NO_LOAD_SPEED_RAD_S = 59.0 * 2.0 * math.pi / 60.0  # e-Manual: 59 rpm at 12 V
-
-
-def checksum(body: bytes) -> int:
-    return ~sum(body) & 0xFF
-
-
-class Protocol1Framer:
-    """Bytes → whole Protocol 1.0 packets (FF FF id length …; instruction and status packets alike), checksum
-    not checked. Shared by the twin and the HIL proxy, so both read the wire the same way."""
-
-    def __init__(self, packet_timeout_s: float = RX_PACKET_TIMEOUT_S):
-        self.packet_timeout_s = packet_timeout_s
-        self._rx = bytearray()
-        self._rx_last_s = 0.0
-
-    def reset(self) -> None:
-        self._rx.clear()
-
-    def feed(self, data: bytes, now_s: float | None = None) -> list[bytes]:
-        now = time.monotonic() if now_s is None else now_s
-        if self._rx and now - self._rx_last_s > self.packet_timeout_s:
-            self._rx.clear()  # a packet left incomplete (e.g. a corrupted length byte) is given up
-        self._rx_last_s = now
-        self._rx += data
-        packets = []
-        while True:
-            start = self._rx.find(b"\xff\xff")
-            if start < 0:
-                del self._rx[:-1 if self._rx.endswith(b"\xff") else len(self._rx)]
-                return packets
-            del self._rx[:start]
-            if len(self._rx) < 4:
-                return packets
-            if self._rx[2] == 0xFF:  # FF FF FF: the header is the last two
-                del self._rx[0]
-                continue
-            length = self._rx[3]
-            if length < 2:
-                del self._rx[:2]
-                continue
-            total = length + 4
-            if len(self._rx) < total:
-                return packets  # wait for the rest
-            packets.append(bytes(self._rx[:total]))
-            del self._rx[:total]
-
-
-def instruction_packet(servo_id: int, instruction: int, params: bytes = b"") -> bytes:
-    """Build an instruction packet (for tests and tools; the driver uses the SDK)."""
-    body = bytes((servo_id, len(params) + 2, instruction)) + params
-    return b"\xff\xff" + body + bytes((checksum(body),))
 
 
 class Ax12aTwin(PtyTwin):
@@ -222,36 +176,35 @@ class Ax12aTwin(PtyTwin):
             return  # another servo's packet on the shared bus
         self.instructions_received += 1
         self._advance_motion()
-        unicast = servo_id == me
         self._reply_id = me  # the id this instruction was sent to, even if it changes the ID register
-        level = self.register("status_return_level")
+        level = self.register("status_return_level")  # as it was when the instruction came (RESET changes it)
         if checksum(packet[2:-1]) != packet[-1]:
-            if unicast and level > ax.STATUS_RETURN_PING_ONLY:
-                self._status(ax.ERR_CHECKSUM)
-            return
+            reply: tuple[int, bytes, int] | None = (ax.ERR_CHECKSUM, b"", ax.STATUS_RETURN_READ)
+        else:
+            reply = self._execute(instruction, params, me, broadcast=servo_id == BROADCAST_ID)
+        if reply is not None and servo_id == me and level >= reply[2]:
+            self._status(reply[0], reply[1])
+
+    def _execute(self, instruction: int, params: bytes, me: int, broadcast: bool) -> tuple[int, bytes, int] | None:
+        """Carry out one instruction: (error byte, data, the lowest status return level that answers it), or None
+        for one that is never answered (a broadcast SYNC_WRITE). PING and a bad instruction are answered at any
+        level, READ from level 1, the rest at level 2 (e-Manual, Status Return Level)."""
         if instruction == INST_PING:
-            if unicast:
-                self._status(0)  # PING is answered whatever the status return level
-        elif instruction == INST_READ:
+            return 0, b"", ax.STATUS_RETURN_PING_ONLY
+        if instruction == INST_READ:
             error, data = (ax.ERR_INSTRUCTION, b"") if len(params) != 2 else self._read(params[0], params[1])
-            if unicast and level >= ax.STATUS_RETURN_READ:
-                self._status(error, data)
-        elif instruction in (INST_WRITE, INST_REG_WRITE):
-            error = self._write_instruction(instruction, params)
-            if unicast and level == ax.STATUS_RETURN_ALL:
-                self._status(error)
-        elif instruction == INST_ACTION:
-            error = self._action_instruction()
-            if unicast and level == ax.STATUS_RETURN_ALL:
-                self._status(error)
-        elif instruction == INST_RESET:
+            return error, data, ax.STATUS_RETURN_READ
+        if instruction in (INST_WRITE, INST_REG_WRITE):
+            return self._write_instruction(instruction, params), b"", ax.STATUS_RETURN_ALL
+        if instruction == INST_ACTION:
+            return self._action_instruction(), b"", ax.STATUS_RETURN_ALL
+        if instruction == INST_RESET:
             self._reset_memory()  # factory reset: ID back to 1, as on the real servo
-            if unicast and level == ax.STATUS_RETURN_ALL:
-                self._status(0)
-        elif instruction == INST_SYNC_WRITE and servo_id == BROADCAST_ID and len(params) >= 2:
+            return 0, b"", ax.STATUS_RETURN_ALL
+        if instruction == INST_SYNC_WRITE and broadcast and len(params) >= 2:
             self._sync_write_instruction(me, params)
-        elif unicast:
-            self._status(ax.ERR_INSTRUCTION)
+            return None
+        return ax.ERR_INSTRUCTION, b"", ax.STATUS_RETURN_PING_ONLY
 
     def _write_instruction(self, instruction: int, params: bytes) -> int:
         """WRITE applies at once; REG_WRITE holds the write until ACTION. The status packet's error byte."""
@@ -355,18 +308,3 @@ class Ax12aTwin(PtyTwin):
             time.sleep(delay_s)
         self.send(b"\xff\xff" + body + bytes((crc,)))
 
-
-__all__ = [
-    "BROADCAST_ID",
-    "INST_ACTION",
-    "INST_PING",
-    "INST_READ",
-    "INST_REG_WRITE",
-    "INST_RESET",
-    "INST_SYNC_WRITE",
-    "INST_WRITE",
-    "Ax12aTwin",
-    "Protocol1Framer",
-    "checksum",
-    "instruction_packet",
-]

@@ -133,18 +133,9 @@ class MaestroTwin(PtyTwin):
         if command == mp.SET_TARGET:
             self._set_target(data[0], mp.decode_7bit_pair(data[1], data[2]))
         elif command == mp.SET_MULTIPLE_TARGETS:
-            count, first = data[0], data[1]
-            if first + count > self.n_channels:
-                self._protocol_error()
-                return
-            for i in range(count):
-                self._set_target(first + i, mp.decode_7bit_pair(data[2 + 2 * i], data[3 + 2 * i]))
+            self._set_multiple_targets(data)
         elif command in (mp.SET_SPEED, mp.SET_ACCELERATION):
-            if data[0] >= self.n_channels:
-                self._protocol_error()
-                return
-            table = self.speeds if command == mp.SET_SPEED else self.accelerations
-            table[data[0]] = mp.decode_7bit_pair(data[1], data[2])
+            self._set_limit(command, data)
         elif command == mp.GET_POSITION:
             if data[0] >= self.n_channels:
                 self._protocol_error()
@@ -157,6 +148,22 @@ class MaestroTwin(PtyTwin):
             self._reply(bits.to_bytes(2, "little"))
         elif command == mp.GO_HOME:  # "as if an error had occurred", without the error bits
             self._raise(0)
+
+    def _set_multiple_targets(self, data: bytes) -> None:
+        count, first = data[0], data[1]
+        if first + count > self.n_channels:
+            self._protocol_error()
+            return
+        for i in range(count):
+            self._set_target(first + i, mp.decode_7bit_pair(data[2 + 2 * i], data[3 + 2 * i]))
+
+    def _set_limit(self, command: int, data: bytes) -> None:
+        """Set Speed or Set Acceleration: recorded per channel (the twin moves no slower for them)."""
+        if data[0] >= self.n_channels:
+            self._protocol_error()
+            return
+        table = self.speeds if command == mp.SET_SPEED else self.accelerations
+        table[data[0]] = mp.decode_7bit_pair(data[1], data[2])
 
     def _set_target(self, channel: int, target_quarter_us: int) -> None:
         if channel >= self.n_channels:

@@ -1,13 +1,20 @@
-"""The Maestro's command stream, byte by byte: compact protocol, the 0xAA Pololu form, optional CRC-7.
+"""The Maestro's command stream, byte by byte: compact protocol, the 0xAA Pololu form, optional CRC-7; and a
+watcher of a board's traffic.
 
-One parser for the twin (which executes what it decodes) and the HIL proxy (which only watches the bytes
-go by), so both read the wire the same way.
+One parser for the twin (which executes what it decodes) and the HIL proxy's watcher (`MaestroWatcher`, which
+only watches the bytes go by), so both read the wire the same way; beside twins/ax12a_wire.py, the AX-12A's.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 from firmware_py.devices.maestro import protocol as mp
+from firmware_py.devices.maestro.channels import JointCalibration
+
+from .wire_watch import UNANSWERED_AFTER_S, Watcher
 
 SERVO_COMMANDS = set(mp.DATA_BYTES) | {mp.SET_MULTIPLE_TARGETS}
 
@@ -94,3 +101,76 @@ class MaestroCommandParser:
             if mp.crc7(bytes(self._raw[:-1])) != crc:
                 return Decoded("crc_error", command, data, for_me)
         return Decoded("command", command, data, for_me)
+
+
+class MaestroWatcher(Watcher):
+    """Maestro commands from the daemon (the twin's parser), query replies from the board."""
+
+    def __init__(self, n_channels: int = 24, crc_enabled: bool = False):
+        super().__init__()
+        self._parser = MaestroCommandParser(crc_enabled=crc_enabled)
+        self.targets_quarter_us = [0] * n_channels
+        self.reported_quarter_us: list[int | None] = [None] * n_channels  # the last Get Position reply
+        self._pending: deque[tuple[float, int, int]] = deque()  # (sent at, command, channel)
+        self._reply = bytearray()
+
+    def from_daemon(self, data: bytes, t_s: float) -> None:
+        with self.lock:
+            self._expire(t_s)
+            for event in self._parser.feed(data):
+                if event.kind != "command":
+                    self.malformed += 1
+                elif event.command == mp.SET_TARGET:
+                    self._target(event.data[0], mp.decode_7bit_pair(event.data[1], event.data[2]))
+                elif event.command == mp.SET_MULTIPLE_TARGETS:
+                    count, first = event.data[0], event.data[1]
+                    for i in range(count):
+                        self._target(first + i, mp.decode_7bit_pair(event.data[2 + 2 * i], event.data[3 + 2 * i]))
+                elif event.command in mp.REPLY_BYTES:
+                    channel = event.data[0] if event.command == mp.GET_POSITION else -1
+                    self._pending.append((t_s, event.command, channel))
+
+    def _target(self, channel: int, quarter_us: int) -> None:
+        if channel < len(self.targets_quarter_us):
+            self.targets_quarter_us[channel] = quarter_us
+            self.reported_quarter_us[channel] = None  # a new command: the last report no longer applies
+
+    def from_device(self, data: bytes, t_s: float) -> None:
+        with self.lock:
+            self._reply += data
+            while self._pending and len(self._reply) >= mp.REPLY_BYTES[self._pending[0][1]]:
+                sent_s, command, channel = self._pending.popleft()
+                n = mp.REPLY_BYTES[command]
+                reply, self._reply = bytes(self._reply[:n]), self._reply[n:]
+                self.transactions += 1
+                self.rtt_s.append(t_s - sent_s)
+                if command == mp.GET_ERRORS:
+                    self._flag(mp.decode_errors(mp.decode_u16_reply(reply)))
+                elif command == mp.GET_POSITION and channel < len(self.targets_quarter_us):
+                    self._report(channel, mp.decode_u16_reply(reply))
+            if not self._pending and self._reply:
+                self.malformed += len(self._reply)  # bytes nobody asked for
+                self._reply.clear()
+
+    def _report(self, channel: int, quarter_us: int) -> None:
+        self.reported_quarter_us[channel] = quarter_us
+        if abs(quarter_us - self.targets_quarter_us[channel]) > mp.QUARTER_US_PER_US:  # > 1 µs: clamped?
+            self.disagreements += 1
+
+    def _expire(self, t_s: float) -> None:
+        while self._pending and t_s - self._pending[0][0] > UNANSWERED_AFTER_S:
+            self._pending.popleft()
+            self.unanswered += 1
+            self._reply.clear()
+
+    def angles_rad(self, calibrations: list[JointCalibration]) -> np.ndarray:
+        """Per joint: the board's reported position where the daemon polled it since the last command, else
+        the command; NaN for a channel not pulsing."""
+        with self.lock:
+            out = np.full(len(calibrations), np.nan)
+            for i, cal in enumerate(calibrations):
+                reported = self.reported_quarter_us[cal.channel]
+                q = self.targets_quarter_us[cal.channel] if reported is None else reported
+                if q > 0:
+                    out[i] = cal.angle_rad(q / mp.QUARTER_US_PER_US)
+            return out

@@ -21,6 +21,8 @@ import threading
 import time
 import tty
 
+from .thread_stop import ThreadStop
+
 
 class PtyTwin:
     def __init__(self, name: str, link_path: str | None = None):
@@ -63,8 +65,7 @@ class PtyTwin:
                 os.unlink(tmp)
             os.symlink(self.tty_path, tmp)
             os.replace(tmp, self._link_path)
-        self._wake_r, self._wake_w = os.pipe()
-        self._stop = threading.Event()
+        self._stop = ThreadStop()  # a new one per pty: replug() starts a new thread
 
     @property
     def port_path(self) -> str:
@@ -80,21 +81,16 @@ class PtyTwin:
         return self
 
     def close(self) -> None:
-        self._stop.set()
-        try:
-            os.write(self._wake_w, b"x")
-        except OSError:
-            pass
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
+        self._stop.stop(self._thread)
         with self._lock:
-            for fd in (self._master_fd, self._slave_fd, self._wake_r, self._wake_w):
+            for fd in (self._master_fd, self._slave_fd):
                 if fd >= 0:
                     try:
                         os.close(fd)
                     except OSError:
                         pass
-            self._master_fd = self._slave_fd = self._wake_r = self._wake_w = -1
+            self._master_fd = self._slave_fd = -1
+            self._stop.close()
 
     def unplug(self) -> None:
         """Fault: the cable is pulled. The pty is hung up; the driver's reads and writes fail from now on, and
@@ -144,12 +140,12 @@ class PtyTwin:
             self._lock.release()
 
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while not self._stop.requested():
             try:
-                ready, _, _ = select.select([self._master_fd, self._wake_r], [], [], 0.5)
+                ready, _, _ = select.select([self._master_fd, self._stop.fd], [], [], 0.5)
             except (OSError, ValueError):
                 return  # fds closed under us by close()
-            if self._stop.is_set():
+            if self._stop.requested():
                 return
             if self.stall:
                 self._stop.wait(0.05)
