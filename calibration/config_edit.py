@@ -21,11 +21,11 @@ import itertools
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 
 import yaml
 
+from firmware_py.atomic_file import atomic_path
 from firmware_py.config import ConfigError, load_config
 
 _NUMBER = re.compile(r"^[-+]?(\d[\d_]*)?\.?\d*([eE][-+]?\d+)?$")
@@ -128,23 +128,13 @@ def write_config_values(path: str, changes: Mapping[Key, float]) -> list[tuple[s
             node = node[k]
         report.append((dotted(tuple(key)), node, changes[key]))
     new_text = edit_text(text, changes, path)
-    directory, base = os.path.split(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=".tmp.yaml", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+    with atomic_path(path, suffix=".tmp.yaml") as tmp:  # the edit replaces the file only once it validates
+        with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(new_text)
-            fh.flush()
-            os.fsync(fh.fileno())
         try:
             load_config(tmp)
         except ConfigError as exc:  # name the real file, not the temporary one
             raise ConfigError(str(exc).replace(tmp, path)) from None
-        os.chmod(tmp, os.stat(path).st_mode & 0o7777)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return report
 
 

@@ -39,7 +39,6 @@ FILE_EXT = r"(?:py|md|yaml|yml|json|jsonl|csv|png|pdf|onnx|mcap|zip|pkl|toml|xml
 # by the docs without their directory: they are not in the repository.
 RUN_ARTEFACTS = {
     "summary.json", "config.yaml", "policy_card.json", "telemetry.mcap", "events.jsonl",  # a run directory
-    ".summary.json.tmp",  # its temporary
     "run.json", "episodes.csv", "model.zip", "vecnormalize.pkl", "_vecnormalize.pkl",  # a training run
     "policy.onnx", "policy.json",  # a training run's export
     "trajectory.png", "timeseries.png", "timing.png", "lost_fix_frames.png",  # make analyze

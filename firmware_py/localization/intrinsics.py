@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import yaml
 
+from firmware_py.atomic_file import atomic_path, write_text_atomic
 from firmware_py.yaml_file import read_yaml_file
 
 _DIST_LENGTHS = (0, 4, 5, 8, 12, 14)  # what cv2.undistort and friends accept
@@ -168,12 +168,8 @@ def write_intrinsics(path: str, intr: CameraIntrinsics, extra: dict[str, str | i
     """Write the FileStorage YAML atomically (a reader never sees half a file); `extra` adds keys (board, …)."""
     if intr.width is None or intr.height is None:
         raise ValueError("write_intrinsics needs the image width and height")
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
     # FileStorage picks its format from the extension, so the temporary name must end in .yaml
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp.yaml", dir=directory)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".tmp.yaml") as tmp:
         fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE)
         fs.write("camera_matrix", intr.matrix)
         fs.write("distortion_coefficients", np.asarray(intr.dist or (0.0,) * 5, np.float64).reshape(1, -1))
@@ -186,13 +182,6 @@ def write_intrinsics(path: str, intr: CameraIntrinsics, extra: dict[str, str | i
         for key, value in (extra or {}).items():
             fs.write(key, value)
         fs.release()
-        with open(tmp, "rb") as fh:  # on disk before the rename: a power cut leaves the old file or the new
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 # -- ROS camera_info ------------------------------------------------------------------------------------
@@ -277,19 +266,7 @@ def write_camera_info(path: str, intr: CameraIntrinsics, camera_name: str = "hea
            "camera_matrix": matrix(k), "distortion_model": model,
            "distortion_coefficients": matrix(np.array(dist, dtype=float).reshape(1, -1)),
            "rectification_matrix": matrix(np.eye(3)), "projection_matrix": matrix(p)}
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            yaml.safe_dump(doc, fh, sort_keys=False, default_flow_style=None)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
 def parse_intrinsics_arg(text: str) -> CameraIntrinsics:

@@ -21,22 +21,13 @@ from typing import Any
 import structlog
 
 from firmware_py import strict_json
+from firmware_py.atomic_file import replace_symlink, write_text_atomic
 
 from .mcap_log import TelemetryWriter
 
 RUN_NAME = re.compile(r"^\d{8}T\d{6}Z-[0-9a-f]{6}$")
 LATEST = "latest"
 _log = structlog.get_logger("telemetry")
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    """tmp + fsync + rename: a reader (or a crash) sees the old file or the new one, never half of one."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class RunDirectory:
@@ -105,7 +96,7 @@ class RunDirectory:
     def write_policy_card(self, card: dict | str | os.PathLike) -> Path:
         dst = self.path / self.POLICY_CARD
         if isinstance(card, dict):
-            _atomic_write(dst, strict_json.dumps(card, indent=2, default=str) + "\n")
+            write_text_atomic(dst, strict_json.dumps(card, indent=2, default=str) + "\n")
         else:
             shutil.copyfile(card, dst)
         return dst
@@ -114,7 +105,7 @@ class RunDirectory:
         """Written at the end and again on every safe stop (atomic replace). False on failure, never raises:
         this runs on the shutdown path."""
         try:
-            _atomic_write(self.summary_path, strict_json.dumps(summary, indent=2, default=str) + "\n")
+            write_text_atomic(self.summary_path, strict_json.dumps(summary, indent=2, default=str) + "\n")
             return True
         except OSError as exc:
             _log.warning("summary.json not written", path=str(self.summary_path), error=repr(exc))
@@ -123,15 +114,11 @@ class RunDirectory:
 
 def set_latest(root: Path, run: Path) -> None:
     """Point <root>/latest at run, atomically (tmp + rename), as a relative symlink or a pointer file."""
-    tmp = root / f".{LATEST}.tmp-{os.getpid()}"
     try:
-        if tmp.is_symlink() or tmp.exists():
-            tmp.unlink()
         try:
-            os.symlink(run.name, tmp)
+            replace_symlink(root / LATEST, run.name)
         except OSError:  # e.g. FAT/exFAT USB stick: fall back to a plain file holding the name
-            tmp.write_text(run.name + "\n")
-        os.replace(tmp, root / LATEST)
+            write_text_atomic(root / LATEST, run.name + "\n")
     except OSError as exc:
         _log.warning("could not update latest pointer", root=str(root), error=repr(exc))
 

@@ -31,6 +31,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from firmware_py.atomic_file import atomic_path, replace_symlink
 from firmware_py.cli_args import EXIT_BAD_INPUT, OneLineParser
 from firmware_py.telemetry.rundir import LATEST, RUN_NAME
 
@@ -249,14 +250,13 @@ class _RemoteSide:
 
 def _write_new(side, e: Entry, dst: Path) -> int:
     """Whole file into a temporary beside dst, then rename: an interrupted copy leaves dst as it was."""
-    tmp = dst.with_name(f".{dst.name}.fetch-tmp")
     n = 0
-    with open(tmp, "wb") as fh:
-        for block in side.read(e.rel, 0, e.size):
-            fh.write(block)
-            n += len(block)
-    os.utime(tmp, (e.mtime, e.mtime))
-    os.replace(tmp, dst)
+    with atomic_path(dst, suffix=".fetch-tmp") as tmp:
+        with open(tmp, "wb") as fh:
+            for block in side.read(e.rel, 0, e.size):
+                fh.write(block)
+                n += len(block)
+        os.utime(tmp, (e.mtime, e.mtime))
     return n
 
 
@@ -284,45 +284,49 @@ def fetch_python(src: Source, dest: Path, rsh: str = "ssh", dry_run: bool = Fals
         entries = side.list()
         runs_before = {p.name for p in dest.iterdir()} if dest.is_dir() else set()
         for e in entries:
-            dst = dest / e.rel
             if e.kind == "l":  # the latest pointer as a symlink
-                if dst.is_symlink() and os.readlink(dst) == e.link:
-                    continue
-                result.files.append((e.rel, len(e.link), 0))
-                if not dry_run:
-                    dest.mkdir(parents=True, exist_ok=True)
-                    tmp = dest / f".{LATEST}.fetch-tmp"
-                    if tmp.is_symlink() or tmp.exists():
-                        tmp.unlink()
-                    os.symlink(e.link, tmp)
-                    os.replace(tmp, dst)
-                continue
-            have = dst.stat().st_size if dst.is_file() else None
-            name = dst.name
-            if name in APPEND_ONLY and have is not None:
-                if have == e.size:
-                    continue
-                if have > e.size:
-                    result.notes.append(f"{e.rel}: local copy is longer than the source; left alone")
-                    continue
-            elif have == e.size and int(dst.stat().st_mtime) == int(e.mtime):
-                continue
-            run = e.rel.split("/", 1)[0]
-            if RUN_NAME.match(run) and run not in runs_before and run not in result.new_runs:
-                result.new_runs.append(run)
-            if dry_run:
-                result.files.append((e.rel, e.size, 0))
-                continue
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            if name in APPEND_ONLY and have:
-                sent = _append(side, e, dst, have)
-            else:
-                sent = _write_new(side, e, dst)
-            result.files.append((e.rel, e.size, sent))
+                _fetch_link(e, dest, result, dry_run)
+            elif not _up_to_date(e, dest / e.rel, result):
+                _fetch_file(side, e, dest, runs_before, result, dry_run)
     finally:
         if isinstance(side, _RemoteSide):
             side.close()
     return result
+
+
+def _fetch_link(e: Entry, dest: Path, result: FetchResult, dry_run: bool) -> None:
+    dst = dest / e.rel
+    if dst.is_symlink() and os.readlink(dst) == e.link:
+        return
+    result.files.append((e.rel, len(e.link), 0))
+    if not dry_run:
+        dest.mkdir(parents=True, exist_ok=True)
+        replace_symlink(dst, e.link)
+
+
+def _up_to_date(e: Entry, dst: Path, result: FetchResult) -> bool:
+    """Nothing to copy: an append-only file as long as the source's (or longer: noted, left alone), any other
+    file of the source's size and modification time."""
+    have = dst.stat().st_size if dst.is_file() else None
+    if dst.name in APPEND_ONLY and have is not None:
+        if have > e.size:
+            result.notes.append(f"{e.rel}: local copy is longer than the source; left alone")
+        return have >= e.size
+    return have == e.size and int(dst.stat().st_mtime) == int(e.mtime)
+
+
+def _fetch_file(side, e: Entry, dest: Path, runs_before: set[str], result: FetchResult, dry_run: bool) -> None:
+    dst = dest / e.rel
+    run = e.rel.split("/", 1)[0]
+    if RUN_NAME.match(run) and run not in runs_before and run not in result.new_runs:
+        result.new_runs.append(run)
+    if dry_run:
+        result.files.append((e.rel, e.size, 0))
+        return
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    have = dst.stat().st_size if dst.is_file() else None
+    sent = _append(side, e, dst, have) if dst.name in APPEND_ONLY and have else _write_new(side, e, dst)
+    result.files.append((e.rel, e.size, sent))
 
 
 # ----------------------------------------------------------------------------------------------- entry

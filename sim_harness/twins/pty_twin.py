@@ -21,6 +21,8 @@ import threading
 import time
 import tty
 
+from firmware_py.atomic_file import replace_symlink
+
 from .thread_stop import ThreadStop
 
 
@@ -60,11 +62,7 @@ class PtyTwin:
         os.set_blocking(self._master_fd, False)
         self.tty_path = os.ttyname(self._slave_fd)
         if self._link_path is not None:
-            tmp = f"{self._link_path}.tmp-{os.getpid()}"
-            if os.path.lexists(tmp):
-                os.unlink(tmp)
-            os.symlink(self.tty_path, tmp)
-            os.replace(tmp, self._link_path)
+            replace_symlink(self._link_path, self.tty_path)
         self._stop = ThreadStop()  # a new one per pty: replug() starts a new thread
 
     @property
