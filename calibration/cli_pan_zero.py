@@ -21,9 +21,10 @@ from calibration.pan_zero import (
     measure_pan_zero,
 )
 from firmware_py.config import Config
+from firmware_py.input_file import InputFileError
 from firmware_py.localization.detector import TagDetector
-from firmware_py.localization.intrinsics import CameraIntrinsics, IntrinsicsError, load_intrinsics
-from firmware_py.localization.marker_map import MarkerMap, MarkerMapError, load_marker_map
+from firmware_py.localization.intrinsics import CameraIntrinsics, load_intrinsics
+from firmware_py.localization.marker_map import MarkerMap, load_marker_map
 
 NAME = "pan-zero"
 
@@ -87,7 +88,7 @@ def _load_inputs(args: argparse.Namespace) -> _Inputs:
     try:
         intr = load_intrinsics(loc.intrinsics_file)
         mm = load_marker_map(loc.marker_map_file)
-    except (IntrinsicsError, MarkerMapError) as e:
+    except InputFileError as e:
         raise InputError(f"--config: {e}") from None
     cam_cfg = cfg.devices.camera
     if (intr.width, intr.height) != (cam_cfg.width, cam_cfg.height):

@@ -27,9 +27,8 @@ from firmware_py.daemon.factory import build_controller, build_devices, build_lo
 from firmware_py.daemon.session import open_session, start_live, with_logging_overrides
 from firmware_py.daemon.signals import install_stop_handlers
 from firmware_py.devices.base import DeviceError
+from firmware_py.input_file import InputFileError
 from firmware_py.localization.detect_cli import main as detect_main
-from firmware_py.localization.intrinsics import IntrinsicsError
-from firmware_py.localization.marker_map import MarkerMapError
 from firmware_py.preflight import ExerciseSettings, as_json, format_table, run_preflight
 from firmware_py.sdnotify import Notifier
 from firmware_py.telemetry.live import LiveUnavailable
@@ -39,7 +38,7 @@ _bad_input = bad_input  # the name sim_harness and older callers use
 
 def _input_errors():
     """The exception types that mean 'the user gave us something unusable' (exit 2, one line)."""
-    return (ConfigError, PolicyLoadError, IntrinsicsError, MarkerMapError)
+    return (ConfigError, PolicyLoadError, InputFileError)
 
 
 def cmd_run(args) -> int:

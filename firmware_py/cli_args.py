@@ -10,6 +10,7 @@ import argparse
 import math
 import sys
 
+from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.telemetry.live import parse_live_address
 
 EXIT_BAD_INPUT = 2
@@ -118,3 +119,13 @@ LIVE_HELP = ("serve the run's channels live over the Foxglove WebSocket protocol
              "another address lets anyone on that network watch: docs/operations.md); overrides logging.live")
 CAMERA_FRAMES_HELP = ("record every N-th camera frame as JPEG on /camera, with the tags on /camera/annotations "
                       "(0 = off; frames around a lost fix are recorded anyway); overrides logging.camera_every_n")
+
+
+def path_spec(text: str) -> str:
+    """--path SPEC: checked by the one path parser (firmware_py.paths.parse_path), so '' or a typo is refused,
+    never silently the config's path."""
+    try:
+        parse_path(text)
+    except PathSpecError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text

@@ -1,7 +1,6 @@
 """python -m sim_harness run: the unchanged daemon in the MuJoCo harness (lock-step on the simulated clock)."""
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
 
@@ -16,10 +15,11 @@ from firmware_py.cli_args import (
     float_list,
     live_address,
     non_negative_int,
+    path_spec,
 )
 from firmware_py.config import TaskCfg, load_config
 from firmware_py.daemon.signals import install_stop_handlers
-from firmware_py.paths import PathSpecError, parse_path
+from firmware_py.paths import PathSpecError
 from firmware_py.sdnotify import Notifier
 from firmware_py.telemetry.live import LiveUnavailable
 from sim_harness.config import HarnessCfg
@@ -34,15 +34,6 @@ def _in_config_range(section, key: str):
     """An argparse type for a flag that overrides a config key: the key's own range (one source of truth)."""
     meta = next(f.metadata for f in dataclasses.fields(section) if f.name == key)
     return float_in(meta["lo"], meta["hi"])
-
-
-def _path_spec(text: str) -> str:
-    """--path: checked by the one path parser, so '' or a typo is refused, never silently the config's path."""
-    try:
-        parse_path(text)
-    except PathSpecError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
 
 
 def print_table(summary: dict, run_dir: str | None, wall_s: float) -> None:
@@ -101,7 +92,7 @@ def main(argv=None) -> int:
     run.add_argument("--config", help="harness config (default: sim_harness/configs/harness.yaml)")
     run.add_argument("--controller", choices=["policy", "los", "gait"], help="override controller.kind")
     run.add_argument("--policy", help="ONNX policy file (with --controller policy)")
-    run.add_argument("--path", type=_path_spec, help="line:y=Y | sine:a=A,w=W,phi=PHI | circle:r=R")
+    run.add_argument("--path", type=path_spec, help="line:y=Y | sine:a=A,w=W,phi=PHI | circle:r=R")
     run.add_argument("--start", type=_start, help="head start pose X,Y,YAW (m, m, rad); write --start=-1,0,0 "
                      "when X is negative")
     run.add_argument("--target-distance", type=_in_config_range(TaskCfg, "target_distance_m"), help="arc length from the start to the target point, m")

@@ -171,3 +171,18 @@ def test_detect_cli_as_a_process_has_no_traceback():
                        timeout=60, check=False)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_a_bad_map_and_bad_intrinsics_are_one_kind_of_error_naming_file_and_key(tmp_path):
+    """The CLIs catch InputFileError once (exit 2, one line); each kind still says which file it was."""
+    from firmware_py.input_file import InputFileError
+
+    bad_map = write(tmp_path, GOOD_MAP.replace("id: 7", "id: 0"))
+    bad_intrinsics = write(tmp_path, "camera_matrix: 3\n", "intrinsics.yaml")
+    with pytest.raises(InputFileError) as map_err:
+        load_marker_map(bad_map)
+    with pytest.raises(InputFileError) as intr_err:
+        load_intrinsics(bad_intrinsics)
+    assert isinstance(map_err.value, MarkerMapError) and isinstance(intr_err.value, IntrinsicsError)
+    for err, path in ((map_err.value, bad_map), (intr_err.value, bad_intrinsics)):
+        assert err.path == path and str(err).startswith(f"{path}: key '{err.key}': ") and "\n" not in str(err)

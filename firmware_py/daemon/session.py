@@ -8,13 +8,13 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import structlog
 
 from firmware_py import strict_json
 from firmware_py.config import Config, with_changes
 from firmware_py.daemon.recorder import Recorder
+from firmware_py.git_commit import git_commit
 from firmware_py.paths import Circle, PathSpecError, parse_path
 from firmware_py.telemetry import foxglove as fox
 from firmware_py.telemetry.camera_log import CameraLog, CameraLogSettings
@@ -115,30 +115,6 @@ def run_metadata(config_path: str, policy_card: dict | None) -> dict[str, str]:
         config_hash = "unknown"
     return {"commit": git_commit(), "config_sha256": config_hash, "config": str(config_path),
             "policy_card": strict_json.dumps(policy_card, sort_keys=True, default=str) if policy_card else ""}
-
-
-_REPO_DIR = Path(__file__).resolve().parents[2]
-
-
-def git_commit(repo: Path = _REPO_DIR) -> str:
-    """HEAD's commit read from .git (no git binary on the robot); "unknown" outside a checkout."""
-    try:
-        git = repo / ".git"
-        if git.is_file():  # a worktree: "gitdir: PATH"
-            git = Path(git.read_text().split(":", 1)[1].strip())
-        head = (git / "HEAD").read_text().strip()
-        if not head.startswith("ref:"):
-            return head
-        ref = head.split(":", 1)[1].strip()
-        for base in (git, git.parent.parent if git.parent.name == "worktrees" else git):
-            if (base / ref).is_file():
-                return (base / ref).read_text().strip()
-        for line in (base / "packed-refs").read_text().splitlines():
-            if line.endswith(" " + ref):
-                return line.split()[0]
-    except (OSError, IndexError):
-        pass
-    return "unknown"
 
 
 def write_path_scene(writer, cfg: Config, t_s: float) -> None:

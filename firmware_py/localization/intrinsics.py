@@ -25,18 +25,14 @@ import numpy as np
 import yaml
 
 from firmware_py.atomic_file import atomic_path, write_text_atomic
+from firmware_py.input_file import InputFileError
 from firmware_py.yaml_file import read_yaml_file
 
 _DIST_LENGTHS = (0, 4, 5, 8, 12, 14)  # what cv2.undistort and friends accept
 
 
-class IntrinsicsError(ValueError):
+class IntrinsicsError(InputFileError):
     """Bad intrinsics file or values; the message names the file and the key."""
-
-    def __init__(self, path: str, key: str | None, problem: str):
-        self.path, self.key, self.problem = path, key, problem
-        where = f"{path}: key '{key}'" if key else path
-        super().__init__(f"{where}: {problem}")
 
 
 @dataclass(frozen=True)

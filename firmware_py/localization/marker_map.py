@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_py.angles import wrap_angle
+from firmware_py.input_file import InputFileError
 from firmware_py.yaml_file import read_yaml_file
 
 from .geometry import tag_rotation_in_world
@@ -34,13 +35,8 @@ TAG_FAMILY_SIZES = {
 _MARKER_KEYS = {"id", "position_m", "facing_yaw_rad"}
 
 
-class MarkerMapError(ValueError):
+class MarkerMapError(InputFileError):
     """Bad marker map; the message names the file and the key."""
-
-    def __init__(self, path: str, key: str | None, problem: str):
-        self.path, self.key, self.problem = path, key, problem
-        where = f"{path}: key '{key}'" if key else path
-        super().__init__(f"{where}: {problem}")
 
 
 @dataclass(frozen=True)

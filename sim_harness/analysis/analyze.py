@@ -31,9 +31,8 @@ import sys
 from pathlib import Path
 
 from firmware_py import strict_json
-from firmware_py.cli_args import OneLineParser, positive_float
+from firmware_py.cli_args import OneLineParser, path_spec, positive_float
 from firmware_py.config import ConfigError
-from firmware_py.paths import PathSpecError, parse_path
 from sim_harness.analysis.contact_sheet import write_contact_sheet
 from sim_harness.analysis.load import MissingFieldError, NotARunError, load_run, number
 from sim_harness.analysis.plots import FIGURES, pyplot, write_plots
@@ -67,20 +66,12 @@ TABLE_KEYS = ["source", "path", "controller", "duration_s", "telemetry_complete"
               "tick_p50_ms", "tick_p99_ms", "tick_max_ms", "deadline_misses"]
 
 
-def _path_spec(text: str) -> str:
-    try:
-        parse_path(text)
-    except PathSpecError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
-
-
 def main(argv=None) -> int:
     ap = OneLineParser(prog="python -m sim_harness.analysis.analyze", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run_dir", metavar="RUN_DIR", help="run directory, its telemetry.mcap, or a directory of runs")
     ap.add_argument("--out", help="output directory (default: RUN_DIR/analysis)")
-    ap.add_argument("--path", type=_path_spec, help="desired path spec instead of config.yaml's task.path (line:y=Y | sine:... | circle:r=R)")
+    ap.add_argument("--path", type=path_spec, help="desired path spec instead of config.yaml's task.path (line:y=Y | sine:... | circle:r=R)")
     ap.add_argument("--target-distance", type=positive_float, help="arc length from the start to the target, m")
     ap.add_argument("--no-plots", action="store_true", help="summary.json only")
     args = ap.parse_args(argv)
