@@ -50,11 +50,15 @@ hil: install
 	@test -n "$(PAN)$(JOINTS)" || { echo "usage: make hil PAN=/dev/ttyUSB0 [JOINTS=/dev/ttyACM0] [HIL_ARGS='--path ... --duration S']" >&2; exit 2; }
 	$(PY) -m sim_harness run --hil "$(HIL_SPEC)" $(HIL_ARGS) --out $(RUN_ROOT)
 
-# make lint: ruff (its version and rule set pinned in pyproject.toml) and the import contracts (lint-imports:
-# the layers policies → sim_harness → firmware_py, calibration → firmware_py; [tool.importlinter]).
+# make lint: ruff (its version and rule set pinned in pyproject.toml, complexity ≤ 10 and ≤ 10 parameters among
+# them), the import contracts (lint-imports: the layers policies → sim_harness → firmware_py, calibration →
+# firmware_py; [tool.importlinter]) and no function over 50 lines ([tool.function-length]). The allow-lists of
+# the size rules are in pyproject.toml, each entry with its reason. .pre-commit-config.yaml runs the same.
+LINT_PATHS := firmware_py sim_harness policies calibration tests tools
 lint: install
-	$(PY) -m ruff check firmware_py sim_harness policies calibration tests tools
+	$(PY) -m ruff check $(LINT_PATHS)
 	$(VENV)/bin/lint-imports
+	$(PY) tools/check_function_length.py
 
 install-service:
 	bash systemd/install.sh "$(DESTDIR)" "$(PREFIX)"

@@ -268,6 +268,17 @@ class FaultScheduler:
         def rate(kind: str) -> float:
             return max((f.rate for f in active if f.kind == kind), default=0.0)
 
+        self._apply_camera(cam, active, kinds, rate)
+        if pan is not None:
+            self._apply_pan(pan, active, kinds, rate)
+        if bus is not None:
+            bus.ignore_commands = "joint_bus_timeout" in kinds
+            bus.corrupt_rx_rate = rate("joint_bus_corrupt")
+        for kind, twin in (("joint_bus_unplug", bus), ("pan_unplug", pan)):
+            if twin is not None:
+                self._apply_unplug(kind, twin, kinds)
+
+    def _apply_camera(self, cam, active, kinds, rate) -> None:
         cam.drop_rate = rate("camera_drop")
         cam.frozen = "camera_freeze" in kinds
         hide = [f for f in active if f.kind == "marker_occlusion"]
@@ -280,20 +291,15 @@ class FaultScheduler:
         delay = max((f.ms for f in active if f.kind == "overrun"), default=0.0) / 1e3
         cam.read_delay_s = delay
         self.delayed_ticks += delay > 0
-        if pan is not None:
-            self._apply_pan(pan, active, kinds, rate)
-        if bus is not None:
-            bus.ignore_commands = "joint_bus_timeout" in kinds
-            bus.corrupt_rx_rate = rate("joint_bus_corrupt")
-        for kind, twin in (("joint_bus_unplug", bus), ("pan_unplug", pan)):
-            if twin is None:
-                continue
-            if kind in kinds and not twin.unplugged:
-                twin.unplug()
-                self._unplugged_by_us.add(kind)
-            elif kind not in kinds and kind in self._unplugged_by_us and twin.unplugged:
-                twin.replug()
-                self._unplugged_by_us.discard(kind)
+
+    def _apply_unplug(self, kind: str, twin, kinds) -> None:
+        """Unplug the twin while its fault is active, replug it after (only if this scheduler unplugged it)."""
+        if kind in kinds and not twin.unplugged:
+            twin.unplug()
+            self._unplugged_by_us.add(kind)
+        elif kind not in kinds and kind in self._unplugged_by_us and twin.unplugged:
+            twin.replug()
+            self._unplugged_by_us.discard(kind)
 
     @staticmethod
     def _apply_pan(pan, active, kinds, rate) -> None:

@@ -85,18 +85,12 @@ def _number(path: str, key: str, value) -> float:
 
 
 def marker_map_from_dict(data, path: str = "<marker map>") -> MarkerMap:
-    if not isinstance(data, dict):
-        raise MarkerMapError(path, None, f"expected a mapping with keys {sorted(_TOP_KEYS)}, got {type(data).__name__}")
-    for key in sorted(data.keys() - _TOP_KEYS, key=str):
-        raise MarkerMapError(path, str(key), f"unknown key (expected only {sorted(_TOP_KEYS)})")
-    for key in sorted(_TOP_KEYS - data.keys()):
-        raise MarkerMapError(path, key, "missing")
+    _check_keys(path, data, _TOP_KEYS, None)
     family = data["tag_family"]
     if not isinstance(family, str) or not family:
         raise MarkerMapError(path, "tag_family", f"expected a family name such as tag36h11, got {family!r}")
     if family not in TAG_FAMILY_SIZES:
         raise MarkerMapError(path, "tag_family", f"{family!r} is not one of {', '.join(TAG_FAMILY_SIZES)}")
-    n_ids = TAG_FAMILY_SIZES[family]
     size = _number(path, "tag_size_m", data["tag_size_m"])
     if size <= 0:
         raise MarkerMapError(path, "tag_size_m", f"expected > 0 (metres), got {size}")
@@ -105,28 +99,42 @@ def marker_map_from_dict(data, path: str = "<marker map>") -> MarkerMap:
         raise MarkerMapError(path, "markers", f"expected a non-empty list of markers, got {items!r}")
     markers: dict[int, Marker] = {}
     for i, item in enumerate(items):
-        where = f"markers[{i}]"
-        if not isinstance(item, dict):
-            raise MarkerMapError(path, where, f"expected a mapping with keys {sorted(_MARKER_KEYS)}, got {item!r}")
-        # unknown before missing: a misspelt key is reported as itself, not as the key it was meant to be
-        for key in sorted(item.keys() - _MARKER_KEYS, key=str):
-            raise MarkerMapError(path, f"{where}.{key}", f"unknown key (expected only {sorted(_MARKER_KEYS)})")
-        for key in sorted(_MARKER_KEYS - item.keys()):
-            raise MarkerMapError(path, f"{where}.{key}", "missing")
-        tag_id = item["id"]
-        if isinstance(tag_id, bool) or not isinstance(tag_id, int) or tag_id < 0:
-            raise MarkerMapError(path, f"{where}.id", f"expected a non-negative integer, got {tag_id!r}")
-        if tag_id >= n_ids:
-            raise MarkerMapError(path, f"{where}.id", f"{tag_id} is outside {family} (ids 0..{n_ids - 1})")
-        if tag_id in markers:
-            raise MarkerMapError(path, f"{where}.id", f"duplicate id {tag_id}")
-        pos = item["position_m"]
-        if not isinstance(pos, list) or len(pos) != 3:
-            raise MarkerMapError(path, f"{where}.position_m", f"expected [x, y, z] in metres, got {pos!r}")
-        xyz = np.array([_number(path, f"{where}.position_m[{k}]", v) for k, v in enumerate(pos)])
-        yaw = _number(path, f"{where}.facing_yaw_rad", item["facing_yaw_rad"])
-        markers[tag_id] = Marker(tag_id, xyz, yaw)
+        marker = _marker(path, f"markers[{i}]", item, family)
+        if marker.id in markers:
+            raise MarkerMapError(path, f"markers[{i}].id", f"duplicate id {marker.id}")
+        markers[marker.id] = marker
     return MarkerMap(family, size, markers)
+
+
+def _check_keys(path: str, data: object, keys: frozenset[str] | set[str], where: str | None) -> None:
+    """`data` is a mapping with exactly `keys`; unknown before missing: a misspelt key is reported as itself,
+    not as the key it was meant to be."""
+    if not isinstance(data, dict):
+        got = repr(data) if where else type(data).__name__
+        raise MarkerMapError(path, where, f"expected a mapping with keys {sorted(keys)}, got {got}")
+    prefix = f"{where}." if where else ""
+    for key in sorted(data.keys() - keys, key=str):
+        raise MarkerMapError(path, f"{prefix}{key}", f"unknown key (expected only {sorted(keys)})")
+    for key in sorted(keys - data.keys()):
+        raise MarkerMapError(path, f"{prefix}{key}", "missing")
+
+
+def _marker(path: str, where: str, item: object, family: str) -> Marker:
+    """One entry of `markers` (at `where`, e.g. markers[2]), its id within the family's."""
+    _check_keys(path, item, _MARKER_KEYS, where)
+    assert isinstance(item, dict)  # _check_keys refused anything else
+    n_ids = TAG_FAMILY_SIZES[family]
+    tag_id = item["id"]
+    if isinstance(tag_id, bool) or not isinstance(tag_id, int) or tag_id < 0:
+        raise MarkerMapError(path, f"{where}.id", f"expected a non-negative integer, got {tag_id!r}")
+    if tag_id >= n_ids:
+        raise MarkerMapError(path, f"{where}.id", f"{tag_id} is outside {family} (ids 0..{n_ids - 1})")
+    pos = item["position_m"]
+    if not isinstance(pos, list) or len(pos) != 3:
+        raise MarkerMapError(path, f"{where}.position_m", f"expected [x, y, z] in metres, got {pos!r}")
+    xyz = np.array([_number(path, f"{where}.position_m[{k}]", v) for k, v in enumerate(pos)])
+    yaw = _number(path, f"{where}.facing_yaw_rad", item["facing_yaw_rad"])
+    return Marker(tag_id, xyz, yaw)
 
 
 def load_marker_map(path: str) -> MarkerMap:
