@@ -52,13 +52,16 @@ hil: install
 
 # make lint: ruff (its version and rule set pinned in pyproject.toml, complexity ≤ 10 and ≤ 10 parameters among
 # them), the import contracts (lint-imports: the layers policies → sim_harness → firmware_py, calibration →
-# firmware_py; [tool.importlinter]) and no function over 50 lines ([tool.function-length]). The allow-lists of
-# the size rules are in pyproject.toml, each entry with its reason. .pre-commit-config.yaml runs the same.
+# firmware_py; [tool.importlinter]), no function over 50 lines ([tool.function-length]), mypy over firmware_py
+# ([tool.mypy]) and ≥ 90 % of firmware_py's functions fully annotated. The allow-lists of the size rules and the
+# type checker are in pyproject.toml, each entry with its reason. .pre-commit-config.yaml runs the same.
 LINT_PATHS := firmware_py sim_harness policies calibration tests tools
 lint: install
 	$(PY) -m ruff check $(LINT_PATHS)
 	$(VENV)/bin/lint-imports
 	$(PY) tools/check_function_length.py
+	$(VENV)/bin/mypy
+	$(PY) tools/annotation_coverage.py firmware_py --min 0.9
 
 install-service:
 	bash systemd/install.sh "$(DESTDIR)" "$(PREFIX)"

@@ -6,6 +6,7 @@ Exit codes of `run`: 0 goal reached or stopped on request, 1 fault (safe state r
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 
@@ -24,7 +25,8 @@ from firmware_py.controllers.onnx_policy import PolicyLoadError
 from firmware_py.daemon.clock import MonotonicClock
 from firmware_py.daemon.daemon import Daemon
 from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
-from firmware_py.daemon.session import open_session, start_live, with_logging_overrides
+from firmware_py.daemon.links import Devices
+from firmware_py.daemon.session import Session, open_session, start_live, with_logging_overrides
 from firmware_py.daemon.signals import install_stop_handlers
 from firmware_py.devices.base import DeviceError
 from firmware_py.input_file import InputFileError
@@ -36,18 +38,23 @@ from firmware_py.telemetry.live import LiveUnavailable
 _bad_input = bad_input  # the name sim_harness and older callers use
 
 
-def _input_errors():
-    """The exception types that mean 'the user gave us something unusable' (exit 2, one line)."""
-    return (ConfigError, PolicyLoadError, InputFileError)
+# The exception types that mean 'the user gave us something unusable' (exit 2, one line).
+INPUT_ERRORS: tuple[type[Exception], ...] = (ConfigError, PolicyLoadError, InputFileError)
+_RUN_INPUT_ERRORS: tuple[type[Exception], ...] = (*INPUT_ERRORS, LiveUnavailable)
 
 
-def cmd_run(args) -> int:
+def _input_errors() -> tuple[type[Exception], ...]:
+    """INPUT_ERRORS (the name sim_harness uses)."""
+    return INPUT_ERRORS
+
+
+def cmd_run(args: argparse.Namespace) -> int:
     try:
         cfg = with_logging_overrides(load_config(args.config), args.live, args.camera_frames)
         controller = build_controller(cfg)
         localizer = build_localizer(cfg)
         live = start_live(cfg)
-    except (*_input_errors(), LiveUnavailable) as exc:
+    except _RUN_INPUT_ERRORS as exc:
         return _bad_input(str(exc))
     clock = MonotonicClock()
     session = open_session(cfg, args.config, getattr(controller, "card", None), run_root=args.run_root, live=live)
@@ -77,7 +84,7 @@ def cmd_run(args) -> int:
     return code
 
 
-def _finish_run(daemon, session, notifier, devices, code: int) -> None:
+def _finish_run(daemon: Daemon, session: Session, notifier: Notifier, devices: Devices, code: int) -> None:
     """Summary, telemetry closed, ports closed: each step on its own, so a failing one cannot keep the ports
     open (the servos would hold whatever they were last sent)."""
     try:
@@ -89,7 +96,7 @@ def _finish_run(daemon, session, notifier, devices, code: int) -> None:
         devices.close_all()
 
 
-def cmd_check(args) -> int:
+def cmd_check(args: argparse.Namespace) -> int:
     """The pre-flight (firmware_py/preflight.py): every file and device `run` would use; exit 1 on a failed
     check, 2 when the config itself cannot be read."""
     try:
@@ -102,7 +109,7 @@ def cmd_check(args) -> int:
     return 0 if all(r.ok for r in rows) else 1
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="python -m firmware_py", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run the daemon (the robot's control loop)")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import typing
+from collections.abc import Callable
 
 from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.telemetry.live import parse_live_address
@@ -19,7 +21,7 @@ EXIT_BAD_INPUT = 2
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line on stderr and exit code 2 (its subparsers inherit it)."""
 
-    def error(self, message):
+    def error(self, message: str) -> typing.NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
 
 
@@ -60,7 +62,7 @@ def non_negative_float(text: str) -> float:
     return value
 
 
-def float_in(lo: float, hi: float):
+def float_in(lo: float, hi: float) -> Callable[[str], float]:
     """An argparse type: a finite number in [lo, hi]."""
     what = f"a number in [{lo:g}, {hi:g}]"
 
@@ -89,7 +91,7 @@ def non_negative_int(text: str) -> int:
     return int(stripped)
 
 
-def float_list(count: int, what: str):
+def float_list(count: int, what: str) -> Callable[[str], list[float]]:
     """An argparse type: exactly `count` finite numbers separated by commas, e.g. X,Y,YAW."""
 
     def parse(text: str) -> list[float]:

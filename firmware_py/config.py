@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Self
 
@@ -299,8 +299,8 @@ def _check_camera(cam: CameraDevCfg, ld: SchemaLoader) -> None:
 def load_config_dict(data: dict, source: str = "<dict>", require_files: bool = True) -> Config:
     """Validate a config mapping as if read from the file `source` (its relative paths from that file's folder,
     its `extends` applied)."""
-    data, files = expand(data, source, _schema.root, (os.path.abspath(source),))
-    return _validated(data, source, require_files, _label(files))
+    tree, files = expand(data, source, _schema.root, (os.path.abspath(source),))
+    return _validated(tree, source, require_files, _label(files))
 
 
 def load_config(path: str, require_files: bool = True) -> Config:
@@ -319,7 +319,7 @@ def read_config_tree(path: str) -> dict:
     return data  # type: ignore[return-value]  # a mapping, or what load_config refuses in one line
 
 
-def with_changes(cfg: Config, changes: dict[str, object], why: str = "overrides") -> Config:
+def with_changes(cfg: Config, changes: Mapping[str, object], why: str = "overrides") -> Config:
     """`cfg` with dotted keys set (e.g. {"task.path": "line:y=1", "harness.duration_s": 30}), through the one
     validation: a value out of its range is the same one-line ConfigError a file would give, naming the
     config's file and `why`. Paths in `changes`: absolute, or relative to the working directory."""

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from firmware_py.schema import spec
 
@@ -43,7 +44,7 @@ class GaitParams:
         return 1.0 / self.frequency_hz
 
 
-def gait_angles(params: GaitParams, t_s, offset_rad: float, amplitude_scale=1.0) -> np.ndarray:
+def gait_angles(params: GaitParams, t_s: float, offset_rad: float, amplitude_scale: float = 1.0) -> np.ndarray:
     """Joint commands (rad, shape [n_joints]) at time t_s for gait offset φ_o.
 
     `amplitude_scale` in [0, 1] lets the daemon slow the gait (e.g. ageing localisation) without a second
@@ -55,7 +56,8 @@ def gait_angles(params: GaitParams, t_s, offset_rad: float, amplitude_scale=1.0)
     return gait_angles_batch(params, t_s, offset, amplitude_scale)
 
 
-def gait_angles_batch(params: GaitParams, t_s, offset_rad, amplitude_scale=1.0) -> np.ndarray:
+def gait_angles_batch(params: GaitParams, t_s: ArrayLike, offset_rad: ArrayLike,
+                      amplitude_scale: ArrayLike = 1.0) -> np.ndarray:
     """Eq. 7 for any array shape S of instants: t_s, offset_rad (clipped to ±offset_limit_rad) and
     amplitude_scale broadcast to S, the result is S + (n_joints,). The batched environment computes N robots ×
     k ticks in one call ([N, k] times, [N, 1] offsets); `gait_angles` is the one-robot form."""
@@ -74,7 +76,7 @@ def clip_joint_angles(params: GaitParams, angles_rad: np.ndarray) -> np.ndarray:
     return np.clip(np.asarray(angles_rad, dtype=float), -params.joint_limit_rad, params.joint_limit_rad)
 
 
-def link_yaws(head_yaw_rad, joint_angles_rad: np.ndarray) -> np.ndarray:
+def link_yaws(head_yaw_rad: ArrayLike, joint_angles_rad: np.ndarray) -> np.ndarray:
     """World yaw of each of the n+1 modules, head first, from the head's yaw and the joint angles.
 
     With the convention above, module k+1 has yaw(module k) − φ_k. Batched: head_yaw_rad [N] and
@@ -86,14 +88,14 @@ def link_yaws(head_yaw_rad, joint_angles_rad: np.ndarray) -> np.ndarray:
     return head - np.concatenate([zero, np.cumsum(q, axis=-1)], axis=-1)
 
 
-def mean_link_yaw(head_yaw_rad, joint_angles_rad: np.ndarray):
+def mean_link_yaw(head_yaw_rad: ArrayLike, joint_angles_rad: np.ndarray) -> float | np.ndarray:
     """θ̄, the mean of the module yaws: the robot's heading for line-of-sight guidance and the observation.
     A float for one robot, an [N] array for head_yaw_rad [N] and joint_angles_rad [N, n]."""
     theta = np.mean(link_yaws(head_yaw_rad, joint_angles_rad), axis=-1)
     return float(theta) if np.ndim(theta) == 0 else theta
 
 
-def start_ramp(params: GaitParams, t_since_start_s):
+def start_ramp(params: GaitParams, t_since_start_s: float | np.ndarray) -> float | np.ndarray:
     """Amplitude scale 0→1 over one gait period after the gait starts, so no joint jumps from straight into
     the wave. The daemon and the training environments both use it, so the policy sees the same start.
     An array of times gives an array of scales."""

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import math
 import time
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -64,11 +66,23 @@ def _row(name: str, fn) -> CheckRow:
 
 
 # ------------------------------------------------------------------------------------------- the files
+class _PolicyController(Protocol):
+    """A controller that runs a policy file (it has a card): what the check reads of it."""
+
+    card: dict
+    path: str
+    action_kind: str
+    obs_layout: str
+
+    def infer(self, obs: np.ndarray) -> np.ndarray: ...
+
+
 def check_controller(cfg: Config) -> CheckRow:
-    controller = build_controller(cfg)  # a policy is checked against its card and the config here
-    card = getattr(controller, "card", None)
+    built = build_controller(cfg)  # a policy is checked against its card and the config here
+    card = getattr(built, "card", None)
     if card is None:
         return CheckRow("controller", True, f"{cfg.controller.kind} (no policy file used)")
+    controller = typing.cast(_PolicyController, built)
     action = controller.infer(np.zeros(LAYOUTS[controller.obs_layout].size, dtype=np.float32))
     if not np.all(np.isfinite(action)):
         return CheckRow("controller", False, f"{controller.path}: output on a zero observation is not finite: {action}")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import typing
 from typing import Any
 
 
@@ -29,5 +30,5 @@ def dumps(value: Any, **kw: Any) -> str:
     return json.dumps(finite_tree(value), allow_nan=False, **kw)
 
 
-def dump(value: Any, fh, **kw: Any) -> None:
+def dump(value: Any, fh: typing.TextIO, **kw: Any) -> None:
     fh.write(dumps(value, **kw))

@@ -6,11 +6,12 @@ yaml.YAMLError, so a file of random bytes ended in a UnicodeDecodeError tracebac
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import yaml
 
 
-def read_yaml_file(path: str, error: Callable[[str], Exception], expected: str):
+def read_yaml_file(path: str, error: Callable[[str], Exception], expected: str) -> Any:
     """The YAML document in `path`; otherwise raises `error(problem)`, the problem naming what was expected.
 
     Caught: the file unreadable (OSError), not UTF-8 text, not YAML, and values YAML itself fails to build

@@ -1,21 +1,26 @@
 """Config → the objects the daemon is made of. The only place that knows which class serves which `kind`."""
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from firmware_py.config import Config, ConfigError
 from firmware_py.controllers.base import Controller
 from firmware_py.controllers.gait_only import PlainGait
 from firmware_py.controllers.los import LineOfSight
 from firmware_py.controllers.onnx_policy import OnnxPolicy
-from firmware_py.controllers.policy_card import expectation_from
+from firmware_py.controllers.policy_card import Expectation, expectation_from
 from firmware_py.daemon.links import Devices
+from firmware_py.devices.base import Camera
 from firmware_py.devices.camera_v4l2 import V4l2Camera
 from firmware_py.devices.dynamixel import Ax12aPanAxis
 from firmware_py.devices.maestro import MaestroJointBus
 from firmware_py.devices.realsense import RealsenseCamera
+from firmware_py.localization.localizer import Localizer
 from firmware_py.localization.localizer import build_localizer as build_localizer_from_files
 
 
-def policy_expectation(cfg: Config):
+def policy_expectation(cfg: Config) -> Expectation:
     return expectation_from(cfg.gait, cfg.rates.tick_hz, cfg.rates.policy_period_s,
                             cfg.observation.d_e_clip_m)
 
@@ -33,7 +38,7 @@ def build_controller(cfg: Config, kind: str | None = None, policy_file: str | No
     raise ConfigError(f"{cfg.source}: controller.kind: expected one of policy, los, gait, got {kind!r}")
 
 
-def build_pan(cfg: Config, port: str | None = None):
+def build_pan(cfg: Config, port: str | None = None) -> Ax12aPanAxis:
     p = cfg.devices.pan
     return Ax12aPanAxis(
         port or p.port, baud=p.baud, servo_id=p.id,
@@ -42,12 +47,12 @@ def build_pan(cfg: Config, port: str | None = None):
     )
 
 
-def build_joints(cfg: Config, port: str | None = None):
+def build_joints(cfg: Config, port: str | None = None) -> MaestroJointBus:
     j = cfg.devices.joints
     return MaestroJointBus(port or j.port, j.channels, baud=j.baud, reply_timeout_s=j.timeout_s, crc=j.crc)
 
 
-def build_camera(cfg: Config, clock, **realsense_seams):
+def build_camera(cfg: Config, clock: Callable[[], float], **realsense_seams: Any) -> Camera:
     """The configured camera's driver. `realsense_seams` (the harness's software device): `devices=`, where the
     driver finds cameras, and `system_clock=`, the clock librealsense's global timestamps are on. Either driver
     reconnects with the config's recovery.retry_backoff_* (as the servo links do)."""
@@ -65,7 +70,7 @@ def build_camera(cfg: Config, clock, **realsense_seams):
                       reconnect_backoff_s=(rc.retry_backoff_min_s, rc.retry_backoff_max_s))
 
 
-def build_devices(cfg: Config, clock, camera=None, pan_port: str | None = None,
+def build_devices(cfg: Config, clock: Callable[[], float], camera: Camera | None = None, pan_port: str | None = None,
                   joints_port: str | None = None) -> Devices:
     """Real drivers for every device; the harness passes its camera and the twins' pty paths."""
     return Devices(
@@ -75,7 +80,7 @@ def build_devices(cfg: Config, clock, camera=None, pan_port: str | None = None,
     )
 
 
-def build_localizer(cfg: Config):
+def build_localizer(cfg: Config) -> Localizer:
     loc = cfg.localization
     return build_localizer_from_files(loc.intrinsics_file, loc.marker_map_file,
                                       cfg.robot.camera_ahead_of_pan_axis_m, cfg.robot.camera_height_m,

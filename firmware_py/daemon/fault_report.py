@@ -7,6 +7,7 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from firmware_py.daemon.stages import traceback_text
 
@@ -34,7 +35,7 @@ class FaultLog:
 
 
 class FaultReport:
-    def __init__(self, recorder, log, where: Callable[[], tuple[int, str]]):
+    def __init__(self, recorder: Any, log: Any, where: Callable[[], tuple[int, str]]) -> None:
         """`where()`: the current (tick index, state value)."""
         self.rec, self.log, self.where = recorder, log, where
         self.fault_log = FaultLog()
@@ -49,7 +50,7 @@ class FaultReport:
         if counted is not None:
             counted(kind)
 
-    def note(self, t_s: float, kind: str, reason: str, **detail) -> None:
+    def note(self, t_s: float, kind: str, reason: str, **detail: Any) -> None:
         """Count a fault condition; report it (event + log line) at most once a second per kind."""
         n = self.fault_log.note(kind, t_s)
         if n is not None:
@@ -72,7 +73,7 @@ class FaultReport:
             self.log.error("internal_fault_not_recorded", error=f"{type(rec_exc).__name__}: {rec_exc}")
         return reason
 
-    def event(self, t_s: float, event: str, reason: str, level: str = "warning", **detail) -> None:
+    def event(self, t_s: float, event: str, reason: str, level: str = "warning", **detail: Any) -> None:
         tick, state = self.where()
         msg = {"t_s": t_s, "tick": tick, "event": event, "state": state, "reason": reason, **detail}
         report = getattr(self.rec, "fault", None)  # /fault topic; a bare recorder without it just logs

@@ -2,6 +2,8 @@
 frames (telemetry/camera_log.py) and the live view (telemetry/live.py, fed by the writer)."""
 from __future__ import annotations
 
+from typing import Any
+
 from firmware_py.telemetry import foxglove as fox
 from firmware_py.telemetry.camera_log import FIX_LOSS_KINDS, CameraLog
 
@@ -11,15 +13,15 @@ class Recorder:
     (device fault, recovery, fault seen: docs/faults.md), so /event stays the state machine's history; camera
     frames on /camera and /camera/annotations when a camera log is given."""
 
-    def __init__(self, writer=None, camera_height_m: float = 0.0, camera_ahead_m: float = 0.0,
-                 camera: CameraLog | None = None, live=None):
+    def __init__(self, writer: Any = None, camera_height_m: float = 0.0, camera_ahead_m: float = 0.0,
+                 camera: CameraLog | None = None, live: Any = None) -> None:
         """`camera_height_m`, `camera_ahead_m`: where the camera sits on the head (config `robot`), for /tf;
         `camera`: the frame log; `live`: the live view the writer feeds (closed here, after the writer)."""
         self.writer = writer
         self.camera_height_m, self.camera_ahead_m = camera_height_m, camera_ahead_m
         self.camera, self.live = camera, live
 
-    def frame(self, frame, detections, fix) -> None:
+    def frame(self, frame: Any, detections: Any, fix: Any) -> None:
         """A frame the loop consumed, its detections and the fix it gave (None): references only, the camera
         log encodes on its own thread."""
         if self.camera is not None:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import sys
 import time
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -14,12 +16,14 @@ import structlog
 from firmware_py import strict_json
 from firmware_py.config import Config, with_changes
 from firmware_py.daemon.recorder import Recorder
+from firmware_py.daemon.seams import EventLog
 from firmware_py.git_commit import git_commit
 from firmware_py.paths import Circle, PathSpecError, parse_path
 from firmware_py.telemetry import foxglove as fox
 from firmware_py.telemetry.camera_log import CameraLog, CameraLogSettings
 from firmware_py.telemetry.eventlog import configure_logging
 from firmware_py.telemetry.live import LiveFeed, parse_live_address
+from firmware_py.telemetry.mcap_log import TelemetryWriter
 from firmware_py.telemetry.rundir import RunDirectory, prune_runs, runs_size_bytes
 
 
@@ -27,7 +31,7 @@ from firmware_py.telemetry.rundir import RunDirectory, prune_runs, runs_size_byt
 class Session:
     run_dir: RunDirectory | None
     recorder: Recorder
-    log: object
+    log: EventLog
 
     def finish(self, summary: dict) -> None:
         """Write the summary (with the camera log's and live view's figures under `recording`, once the frames
@@ -56,7 +60,7 @@ def start_live(cfg: Config, address: str | None = None) -> LiveFeed | None:
 
 
 def open_session(cfg: Config, config_path: str, policy_card: dict | None = None, run_root: str | None = None,
-                 stream=sys.stdout, clock_now: Callable[[], float] = time.monotonic,
+                 stream: typing.TextIO = sys.stdout, clock_now: Callable[[], float] = time.monotonic,
                  live: LiveFeed | None = None) -> Session:
     """Create the run directory; if that fails the run goes on without files, after one warning.
     `clock_now`: the loop's injected clock (telemetry times are wall-clock instants derived from it);
@@ -94,7 +98,7 @@ def open_session(cfg: Config, config_path: str, policy_card: dict | None = None,
                                      camera=camera, live=live), log)
 
 
-def open_camera_log(cfg: Config, writer, root, run_dir: RunDirectory) -> CameraLog | None:
+def open_camera_log(cfg: Config, writer: TelemetryWriter, root: str | os.PathLike, run_dir: RunDirectory) -> CameraLog | None:
     """The camera frame log (logging.camera_*), or None when neither every-N frames nor the ring is on. Its
     byte limit is logging.max_total_mb less what the other runs under `root` hold."""
     lg = cfg.logging
@@ -117,7 +121,7 @@ def run_metadata(config_path: str, policy_card: dict | None) -> dict[str, str]:
             "policy_card": strict_json.dumps(policy_card, sort_keys=True, default=str) if policy_card else ""}
 
 
-def write_path_scene(writer, cfg: Config, t_s: float) -> None:
+def write_path_scene(writer: TelemetryWriter, cfg: Config, t_s: float) -> None:
     """The desired path as a foxglove.SceneUpdate line strip, once at the start (it never changes)."""
     try:
         path = parse_path(cfg.task.path)

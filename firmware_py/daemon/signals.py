@@ -10,10 +10,11 @@ from __future__ import annotations
 import faulthandler
 import signal
 import sys
+from typing import Any
 
 
-def install_stop_handlers(daemon) -> None:
-    def on_signal(signum, _frame):
+def install_stop_handlers(daemon: Any) -> None:
+    def on_signal(signum: int, _frame: object) -> None:
         if daemon.stop_requested is None:
             daemon.request_stop(f"signal {signal.Signals(signum).name}")
         # Ignore further ones at the OS level: Python resets its own handlers to the default (terminate) when

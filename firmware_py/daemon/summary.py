@@ -2,10 +2,12 @@
 stable) and each tick's /tick message."""
 from __future__ import annotations
 
+from typing import Any
+
 from firmware_py.telemetry.tick_record import HeadFix, tick_message
 
 
-def daemon_summary(d) -> dict:
+def daemon_summary(d: Any) -> dict:
     """`d`: a Daemon."""
     ct, stats, links = d.stats.compute, d.stats, d.links
     return {

@@ -111,7 +111,7 @@ class V4l2Camera(Camera):
             cap.release()
             raise DeviceNotFound(f"{self.name}: cannot open (V4L2)")
         # Format before size: V4L2 picks the frame sizes from the pixel format's list.
-        cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*self.fourcc))
+        cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*self.fourcc))
         cap.set(cv2.CAP_PROP_FRAME_WIDTH, self.width)
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, self.height)
         cap.set(cv2.CAP_PROP_FPS, self.fps)

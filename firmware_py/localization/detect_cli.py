@@ -9,10 +9,12 @@ import argparse
 import math
 import os
 import sys
+import typing
 
 import cv2
 
 from firmware_py import strict_json
+from firmware_py.localization.intrinsics import CameraIntrinsics
 
 from .detector import TagDetector, check_decimate, min_side_px
 from .intrinsics import IntrinsicsError, load_intrinsics, parse_intrinsics_arg
@@ -21,7 +23,7 @@ EXIT_BAD_INPUT = 2
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line and exit 2, like every other bad input here
+    def error(self, message: str) -> typing.NoReturn:  # one line and exit 2, like every other bad input here
         raise _BadInput(message)
 
 
@@ -29,7 +31,7 @@ class _BadInput(Exception):
     pass
 
 
-def _intrinsics(text: str):
+def _intrinsics(text: str) -> CameraIntrinsics:
     # an existing file is an intrinsics YAML (`make calibrate` output); otherwise fx,fy,cx,cy
     if os.path.isfile(text):
         return load_intrinsics(text)

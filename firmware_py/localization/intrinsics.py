@@ -49,7 +49,7 @@ class CameraIntrinsics:
     rms_px: float | None = None  # calibration reprojection error, when known
     date: str | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # tuple, so the dataclass stays hashable (the detector caches undistortion maps per intrinsics)
         object.__setattr__(self, "dist", tuple(float(d) for d in np.ravel(self.dist)))
         for name in ("fx", "fy", "cx", "cy"):
@@ -79,7 +79,7 @@ class CameraIntrinsics:
         return CameraIntrinsics(self.fx, self.fy, self.cx, self.cy, (), self.width, self.height)
 
 
-def _read_int(fs, path: str, key: str) -> int:
+def _read_int(fs: cv2.FileStorage, path: str, key: str) -> int:
     node = fs.getNode(key)
     if node.empty() or not (node.isInt() or node.isReal()):
         raise IntrinsicsError(path, key, "missing or not a number (expected a positive integer, pixels)")
@@ -89,7 +89,7 @@ def _read_int(fs, path: str, key: str) -> int:
     return int(v)
 
 
-def _read_matrix(fs, path: str, key: str) -> np.ndarray:
+def _read_matrix(fs: cv2.FileStorage, path: str, key: str) -> np.ndarray:
     node = fs.getNode(key)
     mat = None if node.empty() else node.mat()
     if mat is None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class MarkerMap:
         return len(self.markers)
 
 
-def _number(path: str, key: str, value) -> float:
+def _number(path: str, key: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise MarkerMapError(path, key, f"expected a finite number, got {value!r}")
     try:
@@ -84,7 +85,7 @@ def _number(path: str, key: str, value) -> float:
     return number
 
 
-def marker_map_from_dict(data, path: str = "<marker map>") -> MarkerMap:
+def marker_map_from_dict(data: Any, path: str = "<marker map>") -> MarkerMap:
     _check_keys(path, data, _TOP_KEYS, None)
     family = data["tag_family"]
     if not isinstance(family, str) or not family:

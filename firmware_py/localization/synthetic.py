@@ -7,10 +7,12 @@ lens would; pixel centres stay at integer coordinates in both images.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .geometry import level_frame_in_world
 from .intrinsics import CameraIntrinsics
@@ -74,7 +76,7 @@ def tag_corners_px(intr: CameraIntrinsics, placement: TagPlacement, tag_size_m: 
 
 
 # -- forward model: where a marker appears for a given head pose (the inverse of the estimator) ------------
-def camera_pose_world(head_xy_m, head_yaw_rad: float, pan_rad: float, camera_ahead_of_pan_axis_m: float,
+def camera_pose_world(head_xy_m: Sequence[float] | np.ndarray, head_yaw_rad: float, pan_rad: float, camera_ahead_of_pan_axis_m: float,
                       camera_height_m: float) -> tuple[np.ndarray, float]:
     """Optical centre (x, y, z) in the world and the camera's world yaw, for a level camera on the pan axis."""
     psi = head_yaw_rad + pan_rad
@@ -83,7 +85,7 @@ def camera_pose_world(head_xy_m, head_yaw_rad: float, pan_rad: float, camera_ahe
     return pos, float(psi)
 
 
-def tag_pose_in_camera(rotation_tag_to_world: np.ndarray, tag_position_m, camera_position_m,
+def tag_pose_in_camera(rotation_tag_to_world: np.ndarray, tag_position_m: ArrayLike, camera_position_m: ArrayLike,
                        camera_yaw: float) -> tuple[np.ndarray, np.ndarray]:
     """(pose_R, pose_t) the detector should report for this tag seen by a level camera at this pose."""
     r_cam_w = level_frame_in_world(camera_yaw)

@@ -17,7 +17,7 @@ ARUCO_DICTIONARIES = {
 }
 
 
-def dictionary(family: str):
+def dictionary(family: str) -> cv2.aruco.Dictionary:
     if family not in ARUCO_DICTIONARIES:
         raise ValueError(f"cannot draw tag family {family!r}; drawable: {', '.join(ARUCO_DICTIONARIES)}")
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, ARUCO_DICTIONARIES[family]))

@@ -24,6 +24,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -79,7 +80,7 @@ class CameraLogStats:
 
 
 class CameraLog:
-    def __init__(self, writer, settings: CameraLogSettings):
+    def __init__(self, writer: Any, settings: CameraLogSettings) -> None:
         self.writer, self.settings = writer, settings
         self.stats = CameraLogStats()
         self._ring: deque[_Shot] = deque(maxlen=max(1, settings.ring_frames))

@@ -15,6 +15,8 @@ import json
 import os
 import sys
 import threading
+import typing
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -28,7 +30,7 @@ SYSLOG_PRIORITY = {"critical": 2, "fatal": 2, "error": 3, "exception": 3, "failu
                    "info": 6, "msg": 6, "log": 6, "debug": 7}
 
 
-def is_journal_stream(stream) -> bool:
+def is_journal_stream(stream: typing.IO[str]) -> bool:
     """True when `stream` is the journald stream systemd connected us to (JOURNAL_STREAM=device:inode)."""
     expected = os.environ.get("JOURNAL_STREAM", "")
     try:
@@ -57,9 +59,9 @@ class _Sinks:
                     s.flush()
                 except (OSError, ValueError) as exc:  # ValueError: write to a closed file
                     broken.append((name, s, exc))
-            for name, s, exc in broken:
+            for name, s, error in broken:
                 self.streams.remove((name, s))
-                note = json.dumps({"event": "log sink failed; dropped", "sink": name, "error": repr(exc),
+                note = json.dumps({"event": "log sink failed; dropped", "sink": name, "error": repr(error),
                                    "level": "warning", "logger": "telemetry"})
                 for _, other in self.streams:
                     try:
@@ -86,7 +88,7 @@ _SINKS = _Sinks()
 class _TeeLogger:
     """structlog "logger": receives the rendered JSON string; the method called is the level."""
 
-    def __getattr__(self, level: str):
+    def __getattr__(self, level: str) -> Callable[..., None]:
         if level not in SYSLOG_PRIORITY:
             raise AttributeError(level)
         priority = SYSLOG_PRIORITY[level]
@@ -142,7 +144,7 @@ def _json_default(o: Any) -> Any:
     return tolist() if tolist is not None else str(o)
 
 
-def log_event(writer, t_s: float, event: str, tick: int | None = None, **fields: Any) -> None:
+def log_event(writer: Any, t_s: float, event: str, tick: int | None = None, **fields: Any) -> None:
     """One discrete event (e.g. a state transition): a structlog line and an /event telemetry message.
     Known keys (from_state, to_state, reason) are top-level; anything else goes under `detail`."""
     msg: dict[str, Any] = {"t_s": t_s, "event": event}

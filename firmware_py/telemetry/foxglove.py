@@ -14,7 +14,12 @@ from __future__ import annotations
 
 import base64
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy only names a type here
+    import numpy as np
 
 _NUM = {"type": "number"}
 _TIME = {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0},
@@ -121,7 +126,7 @@ def pose_in_frame(wall_ns: int, x_m: float, y_m: float, yaw_rad: float, frame_id
             "pose": {"position": {"x": x_m, "y": y_m, "z": 0.0}, "orientation": yaw_quaternion(yaw_rad)}}
 
 
-def path_scene(wall_ns: int, points_xy, entity_id: str = "desired_path") -> dict:
+def path_scene(wall_ns: int, points_xy: Sequence[Sequence[float]] | np.ndarray, entity_id: str = "desired_path") -> dict:
     """The desired path as one green line strip on the floor, shown for the whole run (lifetime 0)."""
     ts = stamp(wall_ns)
     line = {"type": 0, "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": yaw_quaternion(0.0)},
@@ -140,7 +145,7 @@ def tick_head_pose(tick: dict) -> tuple[float, float, float] | None:
     values = (hp.get("x_m"), hp.get("y_m"), hp.get("yaw_rad"))
     if not hp.get("valid") or any(not isinstance(v, (int, float)) or not math.isfinite(v) for v in values):
         return None
-    return tuple(float(v) for v in values)  # type: ignore[return-value]
+    return float(hp["x_m"]), float(hp["y_m"]), float(hp["yaw_rad"])
 
 
 def tick_pan_rad(tick: dict) -> float | None:

@@ -146,7 +146,7 @@ class LiveFeed:
                 _log.warning("live view: a message was not sent (further failures are only counted)",
                              error=repr(exc))
 
-    def _channel(self, topic: str):
+    def _channel(self, topic: str) -> Any:
         name, schema = channel_schema(topic)
         sdk_schema = self._sdk.Schema(name=name, encoding=SCHEMA_ENCODING, data=schema_bytes(schema))
         ch = self._sdk.Channel(topic, schema=sdk_schema, message_encoding=MESSAGE_ENCODING, context=self._context)
@@ -180,16 +180,16 @@ class _Subscriptions:
     def __init__(self, feed: LiveFeed):
         self.feed = feed
 
-    def on_subscribe(self, client, channel) -> None:
+    def on_subscribe(self, client: Any, channel: Any) -> None:
         self.feed.stats.subscriptions += 1
         if channel.topic in LATCHED_TOPICS:
             self.feed._resend.add(channel.topic)
 
-    def on_unsubscribe(self, client, channel) -> None:
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
         """Nothing to undo: the SDK stops sending to that client by itself."""
 
 
-def _import_sdk():
+def _import_sdk() -> Any:
     try:
         import foxglove  # noqa: PLC0415 - optional on the robot: only --live / logging.live needs it
     except ImportError:

@@ -28,6 +28,7 @@ import os
 import struct
 import threading
 import time
+import typing
 import weakref
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -113,7 +114,7 @@ class MessageTap(Protocol):
         """Called in the writer's caller's thread (the tick): must only queue, never block or raise."""
 
 
-def _open_raw(path: str):
+def _open_raw(path: str) -> typing.BinaryIO:
     return open(path, "wb", buffering=0)
 
 
@@ -161,14 +162,13 @@ class TelemetryWriter:
         self.flush()  # header on disk at once: even a run killed in its first second leaves a valid file
         self._thread = threading.Thread(target=self._run, name="telemetry-flush", daemon=True)
         self._thread.start()
-        ref = weakref.ref(self)
-        atexit.register(lambda: (w := ref()) is not None and w.close())
+        atexit.register(_close_if_alive, weakref.ref(self))
 
     def _start_mcap(self, compression: str, clock_now: Callable[[], float],
                     metadata: dict[str, str] | None) -> None:
         """The in-memory MCAP writer with its header, the `run` record and every topic's channel."""
         self._sink = _MemorySink()
-        self._mcap = Writer(self._sink, chunk_size=1 << 30, compression=_compression(compression))
+        self._mcap = Writer(typing.cast(typing.IO[bytes], self._sink), chunk_size=1 << 30, compression=_compression(compression))
         self._mcap.start(profile="", library="snake-controller firmware_py.telemetry")
         # read once, together: the only wall-clock reading; every message time is derived from it
         self.start_wall_ns, self.clock_origin_s = time.time_ns(), float(clock_now())
@@ -279,7 +279,7 @@ class TelemetryWriter:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # ---- failure handling ---------------------------------------------------------------------------
@@ -305,7 +305,7 @@ class TelemetryWriter:
             except OSError:
                 pass
 
-    def _warn_once(self, key: str, text: str, **kw) -> None:
+    def _warn_once(self, key: str, text: str, **kw: Any) -> None:
         if key not in self._warned:
             self._warned.add(key)
             _log.warning(text, path=self.path, **kw)
@@ -365,3 +365,10 @@ def _run_origin(meta: dict[str, str]) -> tuple[int, float]:
 def read_telemetry(path: str | os.PathLike, topic: str | None = None) -> list[dict]:
     """Decoded messages (the dicts given to write()) in order; all topics when topic is None."""
     return [m for _, _, m in iter_telemetry(path, topic)]
+
+
+def _close_if_alive(ref: weakref.ref) -> None:
+    """At interpreter exit: close a writer nobody closed (its footer makes the file indexed); gone: nothing."""
+    writer = ref()
+    if writer is not None:
+        writer.close()

@@ -175,7 +175,7 @@ def prune_runs(root_dir: str | os.PathLike, keep_count: int | None = None, max_t
     runs = list_runs(root_dir)
     protected = set()
     if current is not None:
-        protected.add(Path(getattr(current, "path", current)).resolve())
+        protected.add(Path(current.path if isinstance(current, RunDirectory) else current).resolve())
     lat = _latest_pointer(Path(root_dir))
     if lat is not None:
         protected.add(lat.resolve())

@@ -9,13 +9,15 @@ and validate real messages against them. The Foxglove well-known schemas are in 
 
 from __future__ import annotations
 
+from typing import Any
+
 NUM = {"type": ["number", "null"]}
 INT = {"type": ["integer", "null"]}
 STR = {"type": "string"}
 BOOL = {"type": "boolean"}
 
 
-def _obj(description: str, **props) -> dict:
+def _obj(description: str, **props: Any) -> dict:
     return {"type": "object", "description": description, "properties": props}
 
 

@@ -18,6 +18,7 @@ import math
 import select
 import threading
 import time
+from typing import Any
 
 import dynamixel_sdk as dxl
 
@@ -281,7 +282,7 @@ class Ax12aPanAxis(PanAxis):
         self._check(dxl.COMM_SUCCESS, error, what)
         return rx, error
 
-    def _receive_answer(self, port, reply_params: int, what: str) -> tuple[list[int], int]:
+    def _receive_answer(self, port: Any, reply_params: int, what: str) -> tuple[list[int], int]:
         """Status packets until the one that fits the instruction (id, length) or the deadline. A status
         with error bits and no parameters answers a READ too: the servo refused it (e.g. range error)."""
         while True:
@@ -293,7 +294,7 @@ class Ax12aPanAxis(PanAxis):
                 return list(rxpacket[5:5 + reply_params]) if length == reply_params + 2 else [], error
             self.stale_replies_dropped += 1  # a late answer to an earlier instruction: not ours
 
-    def _clear_input(self, port, expecting_write_status: bool) -> None:
+    def _clear_input(self, port: Any, expecting_write_status: bool) -> None:
         """The SDK's txPacket drops whatever arrived since the last transaction. A goal write's own status
         packet may still be on its way: it cannot pass for a READ's answer (the length differs), but it could
         for another write's, so before a write that waits for its status it is waited for first (one reply
@@ -302,7 +303,7 @@ class Ax12aPanAxis(PanAxis):
             self._drain_status(port)
         self._status_unread = False
 
-    def _drain_status(self, port) -> None:
+    def _drain_status(self, port: Any) -> None:
         """Wait for the status packet of a write that did not wait for it (6 bytes), at most one reply
         timeout; the caller then drops whatever came."""
         deadline = time.monotonic() + self.effective_reply_timeout_s

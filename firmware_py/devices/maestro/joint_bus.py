@@ -44,6 +44,7 @@ class MaestroJointBus(JointBus):
         if sorted(channels) != list(range(min(channels), min(channels) + len(channels))):
             raise ValueError(f"maestro joint bus: channels {channels} must be distinct and contiguous")
         self.port = port
+        self.name = f"Maestro on {port}"  # for messages (JointBus.name)
         self.baud = baud
         self.calibrations = tuple(calibrations)
         self.first_channel = min(channels)
@@ -58,10 +59,6 @@ class MaestroJointBus(JointBus):
     @property
     def n_joints(self) -> int:
         return len(self.calibrations)
-
-    @property
-    def name(self) -> str:
-        return f"Maestro on {self.port}"
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def open(self) -> None:

@@ -157,6 +157,8 @@ class RealsenseCamera(Camera):
 
     def _find_device(self) -> Any:
         rs = self._rs
+        if self._devices is None:  # open() makes it first
+            raise DeviceNotOpen(f"{self.name}: not open")
         for device in self._devices.devices():
             serial = device.get_info(rs.camera_info.serial_number) if device.supports(
                 rs.camera_info.serial_number) else ""

@@ -15,7 +15,7 @@ from ..base import DeviceDisconnected, DeviceNotFound, DeviceNotOpen, DeviceTime
 TRANSIENT = (DeviceTimeout, ProtocolError, DeviceDisconnected, DeviceNotOpen, DeviceNotFound)
 # ... and those after which the port is closed and opened again before the next try.
 NEEDS_REOPEN = (DeviceDisconnected, DeviceNotOpen, DeviceNotFound)
-_ERROR_KIND = {DeviceTimeout: "timeout", ProtocolError: "bad_reply", DeviceDisconnected: "disconnected",
+_ERROR_KIND: dict[type[Exception], str] = {DeviceTimeout: "timeout", ProtocolError: "bad_reply", DeviceDisconnected: "disconnected",
                DeviceNotOpen: "disconnected", DeviceNotFound: "not_found"}
 
 
@@ -63,7 +63,7 @@ class DeviceHealth:
 
     def recovered(self, t_s: float) -> float | None:
         """Record a success; the length of the outage it ends, None if there was none."""
-        if self.ok:
+        if self.ok or self.down_since_s is None:  # down_since_s is set whenever ok is False
             return None
         outage = t_s - self.down_since_s
         self.ok, self.down_since_s, self.needs_reopen = True, None, False
@@ -71,7 +71,7 @@ class DeviceHealth:
         return outage
 
     def down_for_s(self, t_s: float) -> float:
-        return 0.0 if self.ok else t_s - self.down_since_s
+        return 0.0 if self.ok or self.down_since_s is None else t_s - self.down_since_s
 
     def expired(self, t_s: float) -> bool:
         return not self.ok and self.down_for_s(t_s) >= self.fault_after_s - 1e-9

@@ -7,9 +7,14 @@ overheating, input voltage) stop the robot at once: the ServoStatusError propaga
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any, TypeVar
+
 from ..base import PanAxis, ServoStatusError
 from .health import NEEDS_REOPEN, TRANSIENT, DeviceHealth, error_kind, error_text
 from .sink import SupervisionSink
+
+T = TypeVar("T")
 
 LIMIT_KEY = "recovery.pan_fault_after_s"
 
@@ -29,7 +34,7 @@ class PanSupervisor:
         """The fault text once the axis has been failing past its limit, else None."""
         return self.health.give_up_reason(t_s, "pan axis failing", LIMIT_KEY)
 
-    def call(self, t_s: float, fn, *args):
+    def call(self, t_s: float, fn: Callable[..., T], *args: Any) -> T | None:
         """One pan transaction; its result, or None when it failed or no retry is due yet."""
         h = self.health
         if not h.due(t_s):
