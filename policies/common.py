@@ -14,7 +14,6 @@ import numpy as np
 import yaml
 
 from firmware_py.config import Config, ConfigError, config_to_dict, load_config, load_config_dict
-from policies.vec_env import SB3BatchedEnv
 from sim_harness.envs.snake_env import DEFAULT_CONFIG, SnakeEnv
 from sim_harness.envs.tasks import Task, sample_task
 from sim_harness.envs.vector_env import BatchedSnakeEnv
@@ -142,6 +141,8 @@ def make_batched_env(method: str, cfg: Config | None = None, n_envs: int = 16, n
     cfg = cfg or load_harness_config()
     env = BatchedSnakeEnv(n_envs, m.mode, cfg, head_penalty=m.head_penalty, nthread=nthread,
                           randomize=cfg.sim.randomization.enabled)
+    from policies.vec_env import SB3BatchedEnv  # noqa: PLC0415 - stable_baselines3 (torch): only to train
+
     return SB3BatchedEnv(env)
 
 

@@ -42,7 +42,6 @@ from policies.cli_checks import (
 )
 from policies.common import METHODS, REPO_DIR, OverrideError, load_harness_config, with_overrides
 from policies.curves import learning_figures, read_episodes
-from policies.tb_log import log_figures
 
 RESULT_FIELDS = ["method", "seed", "setting", "timesteps", "final_return", "steps_to_90pct", "wall_s", "run_dir"]
 
@@ -106,6 +105,8 @@ def run_trial(spec: dict) -> dict:
         done = read_json(summary_path, "the summary.json policies.train writes")
     steps, returns = read_episodes(os.path.join(out, "episodes.csv"))
     fig = learning_figures(steps, returns) if steps.size else {}
+    from policies.tb_log import log_figures  # noqa: PLC0415 - stable_baselines3 (torch): only where a trial ran
+
     log_figures(out, {"final_return": fig.get("final_return"), "steps_to_90pct": fig.get("steps_to_90pct_final")},
                 step=done.get("timesteps") or 0, prefix="sweep")  # beside the trial's own curves in tb/
     return {"method": spec["method"], "seed": spec["seed"], "setting": " ".join(spec["overrides"]),

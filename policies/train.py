@@ -26,12 +26,6 @@ import sys
 import time
 
 import numpy as np
-import torch
-from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
-from tqdm import tqdm
 
 from firmware_py import strict_json
 from firmware_py.config import ConfigError
@@ -58,8 +52,6 @@ from policies.common import (
     make_env,
     with_overrides,
 )
-from policies.export import export_run
-from policies.tb_log import attach_tensorboard
 from sim_harness.envs.snake_env import DEFAULT_CONFIG
 
 # PPO hyperparameters (the paper gives only the network: three tanh hidden layers [64, 32, 32]).
@@ -84,20 +76,6 @@ NET_ARCH = [64, 32, 32]
 LOG_STD_INIT = -1.0  # initial std 0.37 of the [−1, 1] action: ±0.15 rad of φ_o, ±0.37 rad of a joint
 CLIP_OBS = 10.0  # VecNormalize clips normalised observations to ±this; the ONNX graph does the same
 CSV_FIELDS = ["timesteps", "episode", "return", "length", "success", "wall_s"]
-
-
-class BoundedMeanPolicy(ActorCriticPolicy):
-    """SB3's MlpPolicy with the Gaussian's mean passed through tanh, so that it stays inside [−1, 1].
-
-    With an unbounded mean, a policy that wants the largest turn pushes its mean beyond the action limit;
-    every sample is then clipped to the same action and the advantages carry no information about the mean.
-    A bounded mean keeps some samples inside the range, so the gradient can pull it back. (It did not cure the
-    circling far from the path that prompted it: docs/training.md.) The ONNX graph applies the same tanh.
-    """
-
-    def _build(self, lr_schedule) -> None:
-        super()._build(lr_schedule)  # the optimizer holds the Linear's parameters; wrapping keeps them
-        self.action_net = torch.nn.Sequential(self.action_net, torch.nn.Tanh())
 
 
 def parse_args(argv=None):
@@ -135,6 +113,34 @@ def parse_args(argv=None):
         p.error(f"arguments --n-steps × --n-envs: expected ≥ 2 transitions per update, got "
                 f"{args.n_steps} × {args.n_envs}")
     return args
+
+
+if __name__ == "__main__":  # --help and a bad flag are answered here, before torch and SB3 load (issue 25)
+    parse_args()
+
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
+from tqdm import tqdm
+
+from policies.export import export_run
+from policies.tb_log import attach_tensorboard
+
+
+class BoundedMeanPolicy(ActorCriticPolicy):
+    """SB3's MlpPolicy with the Gaussian's mean passed through tanh, so that it stays inside [−1, 1].
+
+    With an unbounded mean, a policy that wants the largest turn pushes its mean beyond the action limit;
+    every sample is then clipped to the same action and the advantages carry no information about the mean.
+    A bounded mean keeps some samples inside the range, so the gradient can pull it back. (It did not cure the
+    circling far from the path that prompted it: docs/training.md.) The ONNX graph applies the same tanh.
+    """
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)  # the optimizer holds the Linear's parameters; wrapping keeps them
+        self.action_net = torch.nn.Sequential(self.action_net, torch.nn.Tanh())
 
 
 # ------------------------------------------------------------------------------------------------- callbacks

@@ -1,6 +1,8 @@
 """policies.train / evaluate / sweep / ship / robustness answer bad input in one line naming the flag or file,
-exit code 2: never a traceback or a silent exit 0 (issue 17). Each case is a real subprocess that fails before
-any training or evaluation starts; the rest of each family (every numeric flag) runs in-process."""
+exit code 2: never a traceback or a silent exit 0 (issue 17). The command line itself runs as a real subprocess
+once per entry point, with torch, stable-baselines3 and Ray made unimportable: a bad flag is answered before any
+of them would load (issue 25). The families of bad flags and files run in-process, through the same entry
+points (`_cli`, the one-line wrapper) the command line calls."""
 from __future__ import annotations
 
 import json
@@ -14,10 +16,23 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# runs `python -m MODULE ARGS...` with the training and sweep libraries blocked
+WITHOUT_TORCH = """
+import runpy, sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in {'torch', 'stable_baselines3', 'ray'}:
+            raise ImportError('blocked ' + name)
+sys.meta_path.insert(0, Block())
+sys.argv = sys.argv[1:]
+runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)
+"""
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
+
+def run_cli(*args: str, without_torch: bool = False) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(REPO), "RAY_ADDRESS": ""}
-    return subprocess.run([sys.executable, "-m", *args], check=False, capture_output=True, text=True, cwd=REPO,
+    argv = ["-c", WITHOUT_TORCH, *args] if without_torch else ["-m", *args]
+    return subprocess.run([sys.executable, *argv], check=False, capture_output=True, text=True, cwd=REPO,
                           env=env, timeout=120)
 
 
@@ -28,6 +43,35 @@ def assert_one_line_bad_input(proc: subprocess.CompletedProcess, *names: str) ->
     for name in names:
         assert name in lines[0], (name, lines[0])
     return lines[0]
+
+
+def cli_in_process(capsys, cli, argv: list[str]) -> subprocess.CompletedProcess:
+    """An entry point called as the command line calls it: its exit code and what it printed."""
+    capsys.readouterr()
+    try:
+        code = cli(argv)
+    except SystemExit as exc:  # argparse's answer to a bad flag
+        code = exc.code
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, code, out.out, out.err)
+
+
+def _evaluate_cli(argv: list[str]) -> int:
+    from policies import evaluate
+    from policies.cli_checks import exits_on_input_error
+
+    return exits_on_input_error(lambda: evaluate.main(argv) and 0)()
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["policies.train", "--timesteps", "0"], ["--timesteps"]),
+    (["policies.sweep", "--methods", "hierarchical", "--seeds", "1,-2", "--timesteps", "10"], ["--seeds"]),
+    (["policies.evaluate", "--controller", "mine=/no/such/policy.onnx"], ["--controller", "/no/such/policy.onnx"]),
+])
+def test_the_command_lines_answer_a_bad_flag_without_loading_torch(tmp_path, argv, names):
+    proc = run_cli(*argv, "--out", str(tmp_path / "out"), without_torch=True)
+    assert_one_line_bad_input(proc, *names)
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.fixture
@@ -58,15 +102,19 @@ def bad_onnx(tmp_path) -> Path:
     (["--reward", "no_such_key=1"], ["--reward", "no_such_key"]),
     (["--reward", "c_e=abc"], ["--reward", "c_e"]),
 ])
-def test_train_bad_flags(tmp_path, argv, names):
-    proc = run_cli("policies.train", *argv, "--out", str(tmp_path / "run"))
+def test_train_bad_flags(capsys, tmp_path, argv, names):
+    from policies import train
+
+    proc = cli_in_process(capsys, train._cli, [*argv, "--out", str(tmp_path / "run")])
     assert_one_line_bad_input(proc, *names)
     assert not (tmp_path / "run").exists()  # refused before anything was written
 
 
-def test_train_resume_on_a_corrupt_run_json(corrupt_run):
-    assert_one_line_bad_input(run_cli("policies.train", "--resume", "--out", str(corrupt_run)),
-                              str(corrupt_run / "run.json"))
+def test_train_resume_on_a_corrupt_run_json(capsys, corrupt_run):
+    from policies import train
+
+    proc = cli_in_process(capsys, train._cli, ["--resume", "--out", str(corrupt_run)])
+    assert_one_line_bad_input(proc, str(corrupt_run / "run.json"))
 
 
 @pytest.mark.parametrize("argv, flag", [
@@ -109,15 +157,15 @@ def test_train_in_process_bad_input_is_an_input_error(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ policies.evaluate
-def test_evaluate_missing_policy_file(tmp_path):
+def test_evaluate_missing_policy_file(capsys, tmp_path):
     missing = tmp_path / "missing.onnx"
-    proc = run_cli("policies.evaluate", "--controller", f"mine={missing}", "--out", str(tmp_path / "ev"))
+    proc = cli_in_process(capsys, _evaluate_cli, ["--controller", f"mine={missing}", "--out", str(tmp_path / "ev")])
     assert_one_line_bad_input(proc, "--controller", str(missing))
 
 
-def test_evaluate_corrupt_policy_file(tmp_path, bad_onnx):
-    proc = run_cli("policies.evaluate", "--controller", "los", "--controller", f"mine={bad_onnx}",
-                   "--suite", "short", "--out", str(tmp_path / "ev"))
+def test_evaluate_corrupt_policy_file(capsys, tmp_path, bad_onnx):
+    proc = cli_in_process(capsys, _evaluate_cli, ["--controller", "los", "--controller", f"mine={bad_onnx}",
+                                                  "--suite", "short", "--out", str(tmp_path / "ev")])
     assert_one_line_bad_input(proc, "--controller", str(bad_onnx))
     assert not (tmp_path / "ev").exists()  # LOS did not run first: every controller loads before any run
 
@@ -138,8 +186,11 @@ def test_evaluate_bad_controller_specs(capsys, tmp_path, spec):
     (["--seeds", "1", "--timesteps", "10", "--set", "reward.no_such_key=1|2"], ["--set", "reward.no_such_key"]),
     (["--seeds", "1", "--timesteps", "10", "--cpus-per-trial", "nan"], ["--cpus-per-trial"]),
 ])
-def test_sweep_bad_flags(tmp_path, argv, names):
-    proc = run_cli("policies.sweep", "--methods", "hierarchical", *argv, "--out", str(tmp_path / "sweep"))
+def test_sweep_bad_flags(capsys, monkeypatch, tmp_path, argv, names):
+    from policies import sweep
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    proc = cli_in_process(capsys, sweep._cli, ["--methods", "hierarchical", *argv, "--out", str(tmp_path / "sweep")])
     assert_one_line_bad_input(proc, *names)
     assert not (tmp_path / "sweep").exists()  # no Ray cluster started, nothing written
 

@@ -13,6 +13,7 @@ from policies.sweep import SweepError, settings_from, summarise, trial_dir
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+@pytest.mark.slow  # ~35 CPU-s (Ray, two PPO runs): make test-all; the sweep's parts are tested below
 def test_a_tiny_sweep_trains_every_trial_and_writes_results(tmp_path):
     """2 seeds × 1 method × two PPO updates each (episodes end from ~170 steps), Ray local: a row per trial,
     each a complete run directory."""
@@ -57,8 +58,15 @@ def test_summary_gives_mean_and_spread_over_seeds():
 
 @pytest.mark.parametrize("args", [["--methods", "nope", "--seeds", "1"], ["--methods", "hierarchical", "--seeds", "a,b"],
                                   ["--methods", "hierarchical", "--seeds", "1", "--set", "oops"]])
-def test_bad_arguments_give_one_line_and_exit_2(args, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "policies.sweep", *args, "--timesteps", "10", "--out",
-                           str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120,
-                          check=False)
-    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+def test_bad_arguments_give_one_line_and_exit_2(capsys, monkeypatch, args, tmp_path):
+    """Through the entry point the command line calls (tests/test_policies_bad_input.py runs the command line)."""
+    from policies import sweep
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    capsys.readouterr()
+    try:
+        code = sweep._cli([*args, "--timesteps", "10", "--out", str(tmp_path)])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
