@@ -16,39 +16,42 @@ CASES = {
     "circle": {"path": "circle:r=2", "start": [-0.25, 2.0, math.pi], "duration": 25.0},  # the paper's experiment
 }
 CONTROLLERS = ["los", "policy"]
+# make test runs one case per controller, the paper's circle with the shipped policy among them; the other four
+# (25 simulated seconds each, ~14 CPU-s) run in make test-all
+FAST = {("los", "line"), ("policy", "circle")}
+CASE_PARAMS = [pytest.param(ctrl, name, id=f"{name}-{ctrl}", marks=() if (ctrl, name) in FAST else pytest.mark.slow)
+               for ctrl in CONTROLLERS for name in CASES]
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    out = {}
-    for ctrl in CONTROLLERS:
+    """run(ctrl, name): the harness run of that case, made on first use and shared by the tests below."""
+    done = {}
+
+    def run(ctrl: str, name: str):
         if ctrl == "policy" and not os.path.exists(POLICY):
-            continue
-        for name, case in CASES.items():
+            pytest.skip("no shipped policy yet (policies/hierarchical.onnx)")
+        if (ctrl, name) not in done:
             root = tmp_path_factory.mktemp(f"{ctrl}-{name}")
-            out[ctrl, name] = run_harness(out_dir=str(root), controller=ctrl,
-                                          policy=POLICY if ctrl == "policy" else None, **case)
-    return out
+            done[ctrl, name] = run_harness(out_dir=str(root), controller=ctrl,
+                                           policy=POLICY if ctrl == "policy" else None, **CASES[name])
+        return done[ctrl, name]
+
+    return run
 
 
-@pytest.mark.parametrize("ctrl", CONTROLLERS)
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("ctrl, name", CASE_PARAMS)
 def test_follows_the_path_with_vision_in_the_loop(runs, ctrl, name):
-    if (ctrl, name) not in runs:
-        pytest.skip("no shipped policy yet (policies/hierarchical.onnx)")
-    s = runs[ctrl, name].summary
+    s = runs(ctrl, name).summary
     assert s["faults"] == {}  # (deadline misses depend on machine load: make bench and make soak measure them)
     assert s["converged"], s
     assert s["cross_track_mean_m"] < 0.10
     assert s["progress_m"] > 3.0  # it kept moving along the path
 
 
-@pytest.mark.parametrize("ctrl", CONTROLLERS)
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("ctrl, name", CASE_PARAMS)
 def test_estimate_within_two_centimetres_and_marker_always_in_view(runs, ctrl, name):
-    if (ctrl, name) not in runs:
-        pytest.skip("no shipped policy yet (policies/hierarchical.onnx)")
-    run = runs[ctrl, name]
+    run = runs(ctrl, name)
     assert run.summary["localization_error_mean_m"] <= 0.02
     ticks = read_telemetry(os.path.join(run.run_dir, "telemetry.mcap"), "/tick")
     following = [t for t in ticks if t["state"] == "follow" and t["frame_id"] is not None]
@@ -61,16 +64,13 @@ def test_estimate_within_two_centimetres_and_marker_always_in_view(runs, ctrl, n
     assert seen >= 0.97, f"no marker in view on {100 * (1 - seen):.1f} % of the frames while following"
 
 
-@pytest.mark.parametrize("ctrl", CONTROLLERS)
-def test_pan_axis_never_commanded_past_its_limit(runs, ctrl):
-    found = [r for (c, _), r in runs.items() if c == ctrl]
-    if not found:
-        pytest.skip("no shipped policy yet (policies/hierarchical.onnx)")
-    for run in found:
-        limit = run.cfg.pan.limit_rad
-        ticks = read_telemetry(os.path.join(run.run_dir, "telemetry.mcap"), "/tick")
-        assert max(abs(t["pan"]["cmd_rad"]) for t in ticks) <= limit + 1e-9
-        assert run.summary["pan_abs_max_rad"] <= limit + 0.02  # the simulated hinge too (servo overshoot)
+@pytest.mark.parametrize("ctrl, name", CASE_PARAMS)
+def test_pan_axis_never_commanded_past_its_limit(runs, ctrl, name):
+    run = runs(ctrl, name)
+    limit = run.cfg.pan.limit_rad
+    ticks = read_telemetry(os.path.join(run.run_dir, "telemetry.mcap"), "/tick")
+    assert max(abs(t["pan"]["cmd_rad"]) for t in ticks) <= limit + 1e-9
+    assert run.summary["pan_abs_max_rad"] <= limit + 0.02  # the simulated hinge too (servo overshoot)
 
 
 def test_the_daemon_really_spoke_the_wire_protocols(tmp_path):
@@ -89,8 +89,10 @@ def test_the_daemon_really_spoke_the_wire_protocols(tmp_path):
 
 
 def test_same_config_same_run(tmp_path):
-    a = run_harness(out_dir=str(tmp_path / "a"), controller="los", path="line:y=0.3", duration=8.0)
-    b = run_harness(out_dir=str(tmp_path / "b"), controller="los", path="line:y=0.3", duration=8.0)
+    """Through straightening and acquiring into 3 s of following (from 2 s in): every figure and the true
+    trajectory the same, to the bit."""
+    a = run_harness(out_dir=str(tmp_path / "a"), controller="los", path="line:y=0.3", duration=5.0)
+    b = run_harness(out_dir=str(tmp_path / "b"), controller="los", path="line:y=0.3", duration=5.0)
     keys = ["cross_track_mean_m", "localization_error_mean_m", "progress_m", "pan_abs_max_rad"]
     assert [a.summary[k] for k in keys] == [b.summary[k] for k in keys]
     assert np.array_equal(np.array(a.truth.xy), np.array(b.truth.xy))
