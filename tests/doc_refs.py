@@ -1,4 +1,4 @@
-"""The resolver behind tests/test_docs.py: what README.md and docs/*.md name, and whether it exists in the code.
+"""The resolver behind tests/test_docs.py: what README.md, CONTRIBUTING.md and docs/*.md name, and whether it exists in the code.
 
 Reading the docs (inline code spans, fenced blocks, tables), the tree (the files git tracks, their top-level
 names and classes, read with ast), names (paths, dotted module names, config keys, /tick fields, commands) and
@@ -25,7 +25,7 @@ from pathlib import Path
 from firmware_py.config_loader import is_key, without_none
 
 REPO = Path(__file__).resolve().parents[1]
-DOC_FILES = ["README.md"] + sorted(str(p.relative_to(REPO)) for p in (REPO / "docs").glob("*.md"))
+DOC_FILES = ["README.md", "CONTRIBUTING.md"] + sorted(str(p.relative_to(REPO)) for p in (REPO / "docs").glob("*.md"))
 PACKAGES = ("firmware_py", "sim_harness", "policies", "calibration")
 IMPORTED = ("firmware_py", "calibration")  # light enough to import; the others are read with ast
 ROOTS = PACKAGES + ("systemd", "tools", "docs", "tests", ".ci")

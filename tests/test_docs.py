@@ -1,6 +1,6 @@
-"""The docs against the code: README.md and docs/*.md may name only what exists.
+"""The docs against the code: README.md, CONTRIBUTING.md and docs/*.md may name only what exists.
 
-Checked, for every inline code span (`...`) and every fenced block of README.md and docs/*.md:
+Checked, for every inline code span (`...`) and every fenced block of README.md, CONTRIBUTING.md and docs/*.md:
 - a repository path (`firmware_py/daemon/follow.py`, `sim_harness/twins/`, `tests/test_x.py::test_y`,
   `firmware_py/angles.py: wrap_angle`) exists, with the test function or top-level name it names; a path
   relative to a package (`controllers/los.py`, `twins/`) or a bare file name (`stage_timing.py`) exists
