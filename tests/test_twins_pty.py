@@ -70,3 +70,31 @@ def test_wire_baud_reports_what_the_driver_set():
         port.baudrate = 57600
         assert twin.wire_baud() == 57600
         port.close()
+
+
+def test_a_thread_asleep_in_select_stops_when_asked():
+    """twins/thread_stop.ThreadStop (the twins' and the HIL proxy's): the pipe wakes a select() that would
+    otherwise sleep a minute; asking from the thread itself does not wait for it."""
+    import select
+    import threading
+
+    from sim_harness.twins.thread_stop import ThreadStop
+
+    stop = ThreadStop()
+    woke, selecting = [], threading.Event()
+
+    def worker() -> None:
+        while not stop.requested():
+            selecting.set()
+            ready, _, _ = select.select([stop.fd], [], [], 60.0)
+            woke.append(bool(ready))
+        stop.stop(threading.current_thread())  # from inside: returns at once
+
+    thread = threading.Thread(target=worker, daemon=True)
+    thread.start()
+    assert selecting.wait(30.0)
+    stop.stop(thread, timeout_s=30.0)
+    assert not thread.is_alive() and woke == [True]
+    stop.close()
+    stop.close()  # idempotent
+    stop.request()  # after close: nothing to wake, no error
