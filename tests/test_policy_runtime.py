@@ -16,6 +16,7 @@ from firmware_py.controllers.policy_card import CARD_FORMAT
 from firmware_py.daemon.factory import policy_expectation
 
 HARNESS_YAML = "sim_harness/configs/harness.yaml"
+ROBOT_YAML = "firmware_py/configs/robot.yaml"
 
 
 def card_for(cfg, kind="gait_offset", **changes):
@@ -92,11 +93,11 @@ def run_cli(*args, timeout=60):
 
 
 def test_cli_run_with_a_bad_policy_exits_2_with_one_line(tmp_path, cfg):
-    data = read_config_tree(HARNESS_YAML)
+    """The robot's config (what `firmware_py run` reads; the harness's sections need sim_harness) with a policy
+    whose card disagrees with it: refused before any device is opened."""
+    data = read_config_tree(ROBOT_YAML)  # its paths made absolute
     bad = write_linear_policy(tmp_path / "p.onnx", card=card_for(cfg, gait__amplitude_rad=0.9))
     data["controller"].update(kind="policy", policy_file=bad)
-    data["localization"]["intrinsics_file"] = cfg.localization.intrinsics_file
-    data["localization"]["marker_map_file"] = cfg.localization.marker_map_file
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(data))
     out = run_cli("run", "--config", str(tmp_path / "c.yaml"))
     assert out.returncode == 2
