@@ -9,7 +9,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import typing
+from collections.abc import Callable
 
+from firmware_py.paths import PathSpecError, parse_path
 from firmware_py.telemetry.live import parse_live_address
 
 EXIT_BAD_INPUT = 2
@@ -18,7 +21,7 @@ EXIT_BAD_INPUT = 2
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line on stderr and exit code 2 (its subparsers inherit it)."""
 
-    def error(self, message):
+    def error(self, message: str) -> typing.NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
 
 
@@ -59,7 +62,7 @@ def non_negative_float(text: str) -> float:
     return value
 
 
-def float_in(lo: float, hi: float):
+def float_in(lo: float, hi: float) -> Callable[[str], float]:
     """An argparse type: a finite number in [lo, hi]."""
     what = f"a number in [{lo:g}, {hi:g}]"
 
@@ -88,7 +91,7 @@ def non_negative_int(text: str) -> int:
     return int(stripped)
 
 
-def float_list(count: int, what: str):
+def float_list(count: int, what: str) -> Callable[[str], list[float]]:
     """An argparse type: exactly `count` finite numbers separated by commas, e.g. X,Y,YAW."""
 
     def parse(text: str) -> list[float]:
@@ -118,3 +121,13 @@ LIVE_HELP = ("serve the run's channels live over the Foxglove WebSocket protocol
              "another address lets anyone on that network watch: docs/operations.md); overrides logging.live")
 CAMERA_FRAMES_HELP = ("record every N-th camera frame as JPEG on /camera, with the tags on /camera/annotations "
                       "(0 = off; frames around a lost fix are recorded anyway); overrides logging.camera_every_n")
+
+
+def path_spec(text: str) -> str:
+    """--path SPEC: checked by the one path parser (firmware_py.paths.parse_path), so '' or a typo is refused,
+    never silently the config's path."""
+    try:
+        parse_path(text)
+    except PathSpecError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text

@@ -18,25 +18,21 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import yaml
 
+from firmware_py.atomic_file import atomic_path, write_text_atomic
+from firmware_py.input_file import InputFileError
 from firmware_py.yaml_file import read_yaml_file
 
 _DIST_LENGTHS = (0, 4, 5, 8, 12, 14)  # what cv2.undistort and friends accept
 
 
-class IntrinsicsError(ValueError):
+class IntrinsicsError(InputFileError):
     """Bad intrinsics file or values; the message names the file and the key."""
-
-    def __init__(self, path: str, key: str | None, problem: str):
-        self.path, self.key, self.problem = path, key, problem
-        where = f"{path}: key '{key}'" if key else path
-        super().__init__(f"{where}: {problem}")
 
 
 @dataclass(frozen=True)
@@ -53,7 +49,7 @@ class CameraIntrinsics:
     rms_px: float | None = None  # calibration reprojection error, when known
     date: str | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # tuple, so the dataclass stays hashable (the detector caches undistortion maps per intrinsics)
         object.__setattr__(self, "dist", tuple(float(d) for d in np.ravel(self.dist)))
         for name in ("fx", "fy", "cx", "cy"):
@@ -83,7 +79,7 @@ class CameraIntrinsics:
         return CameraIntrinsics(self.fx, self.fy, self.cx, self.cy, (), self.width, self.height)
 
 
-def _read_int(fs, path: str, key: str) -> int:
+def _read_int(fs: cv2.FileStorage, path: str, key: str) -> int:
     node = fs.getNode(key)
     if node.empty() or not (node.isInt() or node.isReal()):
         raise IntrinsicsError(path, key, "missing or not a number (expected a positive integer, pixels)")
@@ -93,7 +89,7 @@ def _read_int(fs, path: str, key: str) -> int:
     return int(v)
 
 
-def _read_matrix(fs, path: str, key: str) -> np.ndarray:
+def _read_matrix(fs: cv2.FileStorage, path: str, key: str) -> np.ndarray:
     node = fs.getNode(key)
     mat = None if node.empty() else node.mat()
     if mat is None:
@@ -168,12 +164,8 @@ def write_intrinsics(path: str, intr: CameraIntrinsics, extra: dict[str, str | i
     """Write the FileStorage YAML atomically (a reader never sees half a file); `extra` adds keys (board, …)."""
     if intr.width is None or intr.height is None:
         raise ValueError("write_intrinsics needs the image width and height")
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
     # FileStorage picks its format from the extension, so the temporary name must end in .yaml
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp.yaml", dir=directory)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".tmp.yaml") as tmp:
         fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE)
         fs.write("camera_matrix", intr.matrix)
         fs.write("distortion_coefficients", np.asarray(intr.dist or (0.0,) * 5, np.float64).reshape(1, -1))
@@ -186,13 +178,6 @@ def write_intrinsics(path: str, intr: CameraIntrinsics, extra: dict[str, str | i
         for key, value in (extra or {}).items():
             fs.write(key, value)
         fs.release()
-        with open(tmp, "rb") as fh:  # on disk before the rename: a power cut leaves the old file or the new
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 # -- ROS camera_info ------------------------------------------------------------------------------------
@@ -277,19 +262,7 @@ def write_camera_info(path: str, intr: CameraIntrinsics, camera_name: str = "hea
            "camera_matrix": matrix(k), "distortion_model": model,
            "distortion_coefficients": matrix(np.array(dist, dtype=float).reshape(1, -1)),
            "rectification_matrix": matrix(np.eye(3)), "projection_matrix": matrix(p)}
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            yaml.safe_dump(doc, fh, sort_keys=False, default_flow_style=None)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
 def parse_intrinsics_arg(text: str) -> CameraIntrinsics:
