@@ -23,7 +23,7 @@ from firmware_py.config import ConfigError, load_config
 from firmware_py.controllers.onnx_policy import PolicyLoadError
 from firmware_py.daemon.clock import MonotonicClock
 from firmware_py.daemon.daemon import Daemon
-from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
+from firmware_py.daemon.factory import build_controller, build_devices, build_localisation
 from firmware_py.daemon.session import open_session, start_live, with_logging_overrides
 from firmware_py.daemon.signals import install_stop_handlers
 from firmware_py.devices.base import DeviceError
@@ -46,11 +46,11 @@ def cmd_run(args) -> int:
     try:
         cfg = with_logging_overrides(load_config(args.config), args.live, args.camera_frames)
         controller = build_controller(cfg)
-        localizer = build_localizer(cfg)
+        clock = MonotonicClock()
+        localizer = build_localisation(cfg, clock.now)
         live = start_live(cfg)
     except (*_input_errors(), LiveUnavailable) as exc:
         return _bad_input(str(exc))
-    clock = MonotonicClock()
     session = open_session(cfg, args.config, getattr(controller, "card", None), run_root=args.run_root, live=live)
     notifier = Notifier.from_env()
     try:
@@ -88,6 +88,7 @@ def _finish_run(daemon, session, notifier, devices, code: int) -> None:
         session.finish(summary)
     finally:
         devices.close_all()
+        daemon.loc.close()  # the localisation worker's thread stopped before its detector is freed
 
 
 def cmd_check(args) -> int:

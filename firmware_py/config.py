@@ -66,6 +66,11 @@ class RatesCfg:
     # mlockall at start-up: no page of the loop's process is paged out and faulted back in mid-tick (a soak
     # here stalled ~100 ms every 120 s, the period of this VM's proactive reclaim); needs LimitMEMLOCK or root
     lock_memory: bool = _f(default=False)
+    # the cores the loop's thread may run on ([]: any); systemd's CPUAffinity must include them (docs/operations.md)
+    loop_cpus: list[int] = _f(0, 1023, default=[])
+    # the GIL's switch interval (sys.setswitchinterval): a tick waits up to this for the localisation worker's
+    # Python to hand the GIL back (docs/performance.md, "The GIL")
+    gil_switch_ms: float = _f(0.1, 10.0, default=5.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -77,6 +82,10 @@ class LocalizationCfg:
     fix_slow_after_s: float = _f(0.0, 60.0)  # no fix for this long: slow the gait
     fix_stop_after_s: float = _f(0.0, 120.0)  # no fix for this long: stop safely
     slow_amplitude_scale: float = _f(0.0, 1.0)
+    # detection and the pose beside the tick on a thread (firmware_py/localization/worker.py), or in the tick
+    worker: str = _f(choices=("thread", "inline"), default="thread")
+    worker_cpus: list[int] = _f(0, 1023, default=[])  # the cores the worker may use ([]: any); see loop_cpus
+    detector_threads: int = _f(1, 16, default=1)  # pupil-apriltags' own threads (nthreads), on the worker's cores
     estimator: EstimatorTuning = field(default_factory=EstimatorTuning)  # the pose solver's and pan aim's tuning
 
 
@@ -254,6 +263,8 @@ class HarnessCfg:
     seed: int = _f(0, 2**31 - 1)
     faults: str = _f(default="")
     perturb: str = _f(default="")  # perturbation knobs KEY=VALUE,... (sim_harness/perturb.py); "" = nominal
+    # every stage's compute stretched to K× (firmware_py/compute_scale.py): a slower robot computer
+    compute_scale: float = _f(1.0, 50.0, default=1.0)
     maestro_board: MaestroBoardCfg | None = None  # None: the factory settings (992..2000 µs, off on error)
 
 

@@ -48,7 +48,7 @@ def print_table(summary: dict, run_dir: str | None, wall_s: float) -> None:
     keys = ["path", "controller", "duration_s", "final_state", "converged", "convergence_time_s",
             "cross_track_mean_m", "cross_track_p95_m", "cross_track_max_m", "progress_m", "head_swing_p95_rad",
             "pan_abs_max_rad", "marker_visible_frac", "localization_error_mean_m", "localization_error_p95_m",
-            "tick_p99_ms", "deadline_misses", "reached_target", "time_to_target_s", "speed_along_path_m_s"]
+            "tick_p99_ms", "deadline_misses", "pose_age_p99_ms", "compute_scale", "reached_target", "time_to_target_s", "speed_along_path_m_s"]
     width = max(map(len, keys))
     for k in keys:
         v = summary.get(k)
@@ -72,7 +72,7 @@ def cmd_run(args) -> int:
         cfg = with_overrides(cfg, controller=args.controller, policy=args.policy,
                              path=args.path, start=args.start, duration=args.duration, faults=args.faults,
                              target_distance=args.target_distance, perturb=args.perturb, camera=args.camera,
-                             camera_frames=args.camera_frames)
+                             camera_frames=args.camera_frames, compute_scale=args.compute_scale)
         harness = Harness(cfg, config_path, args.out, True, sys.stderr, realtime=args.realtime, hil=hil,
                           live=args.live)
     except (PathSpecError, FaultSpecError, LiveUnavailable, *_input_errors()) as exc:
@@ -113,6 +113,10 @@ def main(argv=None) -> int:
     run.add_argument("--camera", choices=["harness", "realsense"],
                      help="the camera the daemon reads: the rendering twin (harness, the default) or the same frames "
                           "and a simulated gyro through librealsense's software device into the realsense driver")
+    run.add_argument("--compute-scale", type=_in_config_range(HarnessCfg, "compute_scale"), metavar="K",
+                     help="every stage's compute stretched to K× (busy-waited), the tick's and the localisation "
+                          "worker's, to stand for a slower robot computer; in lock-step the worker's results come "
+                          "K × a fixed modelled cost after their frame (docs/performance.md)")
     run.add_argument("--out", help="run root directory (default: logging.run_root_dir of the config)")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     run.add_argument("--realtime", action="store_true", help="pace the loop at real time (soak runs)")

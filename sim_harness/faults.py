@@ -48,7 +48,7 @@ KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...], str]] = {
 # calls in that stage of its tick (firmware_py.daemon.stages.Stage)
 BUG_SEAMS: dict[str, tuple[Callable[[Any], object], str]] = {
     Stage.FRAME_READ.value: (lambda h: h.camera, "read_latest"),
-    Stage.LOCALISATION.value: (lambda h: h.daemon.loc, "update"),
+    Stage.LOCALISATION.value: (lambda h: h.daemon.loc, "exchange"),
     Stage.CONTROLLER.value: (lambda h: h.daemon.controller, "act"),
     Stage.GAIT.value: (lambda h: h.daemon.follower, "joint_command"),
     Stage.JOINT_SEND.value: (lambda h: h.daemon.links.joints, "send"),

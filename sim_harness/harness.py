@@ -1,9 +1,12 @@
 """Hardware in the loop, in simulation: the unchanged daemon drives MuJoCo through the real drivers, the
 wire-level twins on pseudo-terminals and a rendering camera, in lock-step on the simulated clock.
 
-Each tick: the pan twin gets the simulated pan state → daemon.tick() (frame, markers, pan, controller, gait,
-bytes on the wire) → the twins have processed every byte (sync) → their targets go to the MuJoCo actuators →
-physics advances one tick → the clock advances one tick. Deterministic for a given config and seed.
+Each tick: the pan twin gets the simulated pan state → the localisation worker does what it would have done by
+now (lock-step: sim_harness/lockstep_worker.py, modelled compute times) → daemon.tick() (frame handed over,
+newest result taken, pan, controller, gait, bytes on the wire) → the frame it handed over starts if the worker
+is free → the twins have processed every byte (sync) → their targets go to the MuJoCo actuators → physics
+advances one tick → the clock advances one tick. Deterministic for a given config and seed. Under
+`--compute-scale K` every stage of the tick and of the worker is stretched K× (firmware_py/compute_scale.py).
 """
 from __future__ import annotations
 
@@ -23,7 +26,13 @@ import yaml
 from firmware_py.config import Config, config_to_dict, load_config, with_changes
 from firmware_py.daemon.clock import MonotonicClock, SimClock
 from firmware_py.daemon.daemon import Daemon
-from firmware_py.daemon.factory import build_camera, build_controller, build_devices, build_localizer
+from firmware_py.daemon.factory import (
+    build_camera,
+    build_controller,
+    build_devices,
+    build_localisation,
+    build_localizer,
+)
 from firmware_py.daemon.recorder import Recorder
 from firmware_py.daemon.session import open_session, start_live
 from firmware_py.daemon.states import State
@@ -33,8 +42,10 @@ from firmware_py.localization.marker_map import load_marker_map
 from firmware_py.paths import parse_path
 from firmware_py.telemetry import foxglove
 from sim_harness import model as sim
+from sim_harness.compute_costs import CostModel
 from sim_harness.faults import FaultScheduler, parse_faults
 from sim_harness.hil import Ax12aWatcher, MaestroWatcher, SerialProxy
+from sim_harness.lockstep_worker import LockstepWorker
 from sim_harness.metrics import run_summary
 from sim_harness.perturb import (
     PHYSICS_KNOBS,
@@ -77,7 +88,7 @@ class HarnessRun:
 def with_overrides(cfg: Config, controller: str | None = None, policy: str | None = None, path: str | None = None,
                    start=None, duration: float | None = None, faults: str | None = None,
                    target_distance: float | None = None, perturb: str | None = None, camera: str | None = None,
-                   camera_frames: int | None = None) -> Config:
+                   camera_frames: int | None = None, compute_scale: float | None = None) -> Config:
     """The config with the `python -m sim_harness run` flags (and the same keywords from code) set, validated
     as the config file is (firmware_py.config.with_changes): a value out of its range is one ConfigError.
     `camera`: realsense, the twin behind librealsense; harness, the plain twin."""
@@ -86,7 +97,8 @@ def with_overrides(cfg: Config, controller: str | None = None, policy: str | Non
                "task.target_distance_m": target_distance,
                "harness.start": None if start is None else [float(v) for v in start], "harness.duration_s": duration,
                "harness.faults": faults, "harness.perturb": perturb,  # "" faults / perturb: none, nominal
-               "devices.camera.kind": camera, "logging.camera_every_n": camera_frames}
+               "devices.camera.kind": camera, "logging.camera_every_n": camera_frames,
+               "harness.compute_scale": compute_scale}
     given = {k: v for k, v in changes.items() if v is not None}
     if not given:
         return cfg
@@ -138,7 +150,9 @@ class Harness:
         devices = build_devices(cfg, self.clock.now, camera=self._daemon_camera(cfg), pan_port=pan_port,
                                 joints_port=joints_port)
         rec, log = self._open_session(config_path, controller, record, out_dir, log_stream)
-        self.daemon = Daemon(cfg, devices, controller, build_localizer(cfg), self.clock, rec, log)
+        scale = cfg.harness.compute_scale
+        self.daemon = Daemon(cfg, devices, controller, self._localisation(cfg), self.clock, rec, log,
+                             compute_scale=scale)
         self.truth = Truth()
         self.truth_writer = getattr(rec, "writer", None)
         self.faults = FaultScheduler(faults, seed=cfg.harness.seed)
@@ -188,6 +202,20 @@ class Harness:
                           latency_s=self.perturb.get("camera_latency_s", 0.0),
                           pose_noise_m=self.perturb.get("pose_noise_m", 0.0),
                           exposure_ms=self.perturb.get("exposure_ms", 0.0))
+
+    def _localisation(self, cfg: Config):
+        """The daemon's localisation: in lock-step the worker on the simulated clock (modelled compute times);
+        at real time the robot's own (the worker thread, or inline as the config says)."""
+        scale = cfg.harness.compute_scale
+        if self.realtime or cfg.localization.worker == "inline":
+            return build_localisation(cfg, self.clock.now, scale)
+        return LockstepWorker(build_localizer(cfg), self.clock.now, scale, CostModel.load())
+
+    def _advance_worker(self) -> None:
+        """Lock-step: the worker's work up to now, done here between ticks (never inside the daemon's tick)."""
+        advance = getattr(self.daemon.loc, "advance", None)
+        if advance is not None:
+            advance(self.clock.now())
 
     def _daemon_camera(self, cfg: Config):
         """What the daemon reads: the twin itself, or the real librealsense driver on the twin's device."""
@@ -249,7 +277,7 @@ class Harness:
         tr.yaw.append(float(yaw))
         tr.pan_rad.append(sim.pan_angle(self.data, self.idx))
         tr.est_xy.append(None)  # filled by the next tick with the daemon's estimate for this very instant
-        tr.marker_visible.append(bool(d.loc.last_detection_ids()) if d.frame_id is not None else None)
+        tr.marker_visible.append(bool(d.loc.last_detection_ids()) if d.located is not None else None)
         if self.truth_writer is not None:  # ground truth beside the daemon's telemetry, for `make analyze`
             # mono_s: the host's CLOCK_MONOTONIC, so a crash test can relate simulated time to the moment of a kill
             self.truth_writer.write("/truth", tr.t_s[-1], {"t_s": tr.t_s[-1], "x_m": tr.xy[-1][0],
@@ -265,7 +293,9 @@ class Harness:
         self._feed_pan_state()
         self.camera.capture()
         t_tick = self.clock.now()
+        self._advance_worker()
         self.daemon.tick()
+        self._advance_worker()  # the frame just handed over, if the worker was free
         est = self.daemon.head_xy(t_tick)  # what the daemon believed of the head at t_tick, the truth's instant
         self.truth.est_xy[-1] = None if est is None else (float(est[0]), float(est[1]))
         if self.daemon.policy_step_ran:  # the flag its /tick record carries, which analysis reads
@@ -385,6 +415,9 @@ def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:
         **figures,
         "tick_p99_ms": daemon_summary["tick_p99_ms"],
         "deadline_misses": daemon_summary["deadline_misses"],
+        "compute_scale": cfg.harness.compute_scale,
+        "pose_age_p50_ms": daemon_summary["pose_age_p50_ms"],
+        "pose_age_p99_ms": daemon_summary["pose_age_p99_ms"],
         "final_state": daemon_summary["final_state"],
         "faults": daemon_summary.get("faults", {}),  # the faults that stopped the robot, by kind
         "faults_seen": daemon_summary.get("faults_seen", {}),  # every fault condition the daemon noticed

@@ -1,12 +1,12 @@
 """Localisation per frame, ours against pupil-apriltags on the full frame, on frames of a real harness run.
 
-Record: the unchanged daemon runs in the lock-step harness; every call it makes on its Localizer that
-changes the localiser's state (update with the frame; command, sweep and centre on its pan owner, which decide
-the board the detector searches first) is logged in order.
-Replay: a fresh Localizer built from the same config gets the same calls in the same order, so it finds the
-same tags and poses as in the run; each frame is also handed to the baseline a user would write,
-pupil-apriltags' Detector with its defaults on the whole grey frame with estimate_tag_pose. The two are timed
-on the same frame one after the other (order alternating, so neither always finds the caches warm).
+Record: the unchanged daemon runs in the lock-step harness; every frame its localisation worker locates is
+logged in order with what the job carried (the pan at exposure, the board the pan followed).
+Replay: a fresh Localizer built from the same config locates the same frames with the same inputs in the same
+order, so it finds the same tags and poses as in the run; each frame is also handed to the baseline a user
+would write, pupil-apriltags' Detector with its defaults on the whole grey frame with estimate_tag_pose. The
+two are timed on the same frame one after the other (order alternating, so neither always finds the caches
+warm).
 
 Agreement: for every tag both found, the largest corner difference (px, both in OpenCV's pixel convention);
 the tags only one of them found; and the head pose: ours against the same estimator state solving from the
@@ -34,52 +34,27 @@ from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 @dataclass
 class LocalizerCalls:
-    """What the daemon asked of its localiser, in order: ("update", image, pan, stamp, prior) and
-    ("pan", method, args) for its pan owner (PanAim.command, .sweep, .centre)."""
+    """What the daemon's worker asked its localiser, in order: ("locate", image, pan, stamp, followed_id)."""
 
     calls: list = field(default_factory=list)
-    update_ms: list = field(default_factory=list)  # as timed inside the run (the loop's own view)
+    update_ms: list = field(default_factory=list)  # as timed inside the run (the worker's own view)
 
     @property
     def frames(self) -> int:
-        return sum(c[0] == "update" for c in self.calls)
-
-
-class _RecordingPan:
-    """Wraps the Localizer's pan owner; passes its commands through and logs them."""
-
-    def __init__(self, inner, log: LocalizerCalls):
-        self._inner, self._log = inner, log
-
-    def _logged(self, method: str, *args):
-        self._log.calls.append(("pan", method, copy.deepcopy(args)))
-        return getattr(self._inner, method)(*args)
-
-    def command(self, *args):
-        return self._logged("command", *args)
-
-    def sweep(self, *args):
-        return self._logged("sweep", *args)
-
-    def centre(self):
-        return self._logged("centre")
-
-    def __getattr__(self, name):
-        return getattr(self._inner, name)
+        return len(self.calls)
 
 
 class _Recording:
-    """Wraps the daemon's Localizer; passes everything through and logs the state-changing calls."""
+    """Wraps the worker's Localizer; passes everything through and logs each frame located."""
 
     def __init__(self, inner, log: LocalizerCalls):
         self._inner, self._log = inner, log
-        self.pan = _RecordingPan(inner.pan, log)
 
-    def update(self, frame, pan_angle_at_capture_rad, head_yaw_prior=None):
-        self._log.calls.append(("update", frame.image.copy(), float(pan_angle_at_capture_rad), float(frame.stamp_s),
-                                head_yaw_prior))
+    def locate(self, frame, pan_angle_at_capture_rad, followed_id, head_yaw_prior=None, stretch=None):
+        self._log.calls.append(("locate", frame.image.copy(), float(pan_angle_at_capture_rad), float(frame.stamp_s),
+                                followed_id))
         t0 = time.perf_counter()
-        out = self._inner.update(frame, pan_angle_at_capture_rad, head_yaw_prior)
+        out = self._inner.locate(frame, pan_angle_at_capture_rad, followed_id, head_yaw_prior, stretch)
         self._log.update_ms.append((time.perf_counter() - t0) * 1e3)
         return out
 
@@ -96,7 +71,7 @@ def record_run(duration_s: float = 60.0, controller: str = "los", path: str = "c
     log = LocalizerCalls()
     with tempfile.TemporaryDirectory() as tmp:
         h = Harness(cfg, DEFAULT_CONFIG, tmp, record=False)
-        h.daemon.loc = _Recording(h.daemon.loc, log)
+        h.daemon.loc.localizer = _Recording(h.daemon.loc.localizer, log)  # the lock-step worker's localiser
         run = h.run()
     return run, log
 
@@ -118,19 +93,16 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
     t_ours, t_base, corner_diff, pose_dxy, pose_dyaw = [], [], [], [], []
     only_base = only_ours = both = full_scans = 0
     n = 0
-    for call in log.calls:
-        if call[0] == "pan":
-            getattr(ours.pan, call[1])(*call[2])
-            continue
-        _, image, pan, stamp, prior = call
+    for _, image, pan, stamp, followed_id in log.calls:
         frame = Frame(image=image, stamp_s=stamp, frame_id=n)
         shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
         if n % 2 == 0:
             base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
-            pose, to = _time(ours.update, frame, pan, prior)
+            located, to = _time(ours.locate, frame, pan, followed_id)
         else:
-            pose, to = _time(ours.update, frame, pan, prior)
+            located, to = _time(ours.locate, frame, pan, followed_id)
             base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
+        pose = ours.take(located).fix
         n += 1
         full_scans += ours.detector.last_path == "full"
         t_ours.append(to)
@@ -143,7 +115,7 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
         corner_diff += [float(np.max(np.abs(mine[i].corners_px - theirs[i]))) for i in mine.keys() & theirs.keys()]
         # the pose the same estimator state gives from the full frame's detections
         full = ours.detector.detect(image, intr, size, estimate_pose=False)
-        ref = shadow.update(full, pan, stamp, prior)
+        ref = shadow.update(full, pan, stamp, followed_id=followed_id)
         if pose is not None and ref is not None:
             pose_dxy.append(math.hypot(pose.x_m - ref.x_m, pose.y_m - ref.y_m))
             pose_dyaw.append(abs(wrap_angle(pose.yaw_rad - ref.yaw_rad)))

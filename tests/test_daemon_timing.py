@@ -103,14 +103,17 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
             return 0.0
 
     class SpyLocalizer:
-        last_detections = ()  # the Localizer's attribute the daemon hands to the recorder
 
         def __init__(self):
             self.pans = []
             self.pan = TurningPan()
 
-        def update(self, frame, pan_rad, head_yaw_prior=None):
-            self.pans.append((frame.stamp_s, pan_rad))
+        def start(self):
+            pass
+
+        def exchange(self, frame, pan_rad):
+            if frame is not None:
+                self.pans.append((frame.stamp_s, pan_rad))
 
         def last_detection_ids(self):
             return []

@@ -1,7 +1,7 @@
 """The control loop, a state machine read top to bottom: the tick, the one dispatch to the current state's
 handler, the handlers in the order a run meets them, then what they use. docs/loop.md has the diagram.
 
-Each tick: newest frame → markers → head pose → the state's handler (pan command, controller every policy
+Each tick: newest frame handed to the localisation worker, its newest result taken → the state's handler (pan command, controller every policy
 period, gait angles for this instant) → joint bus and pan axis → telemetry. A handler returns the next state
 (a Go, with its reason) or None to stay; helpers answer questions and return a Go at most, never make one:
 transitions happen only in `_go`. FOLLOW, GOAL, FAULT and SAFE act on the tick they are entered (states.py
@@ -13,11 +13,13 @@ comes from the injected clock, compute time from the injected perf counter (for 
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from firmware_py.compute_scale import ComputeStretch
 from firmware_py.config import Config
 from firmware_py.controllers.base import Controller, ControllerFault
 from firmware_py.daemon.fault_report import FaultReport
@@ -27,15 +29,18 @@ from firmware_py.daemon.head_track import HeadEstimate, PanHistory, body_bend_ra
 from firmware_py.daemon.links import Devices, supervise
 from firmware_py.daemon.seams import Clock, EventLog, Localizer, Notifier, TelemetrySink
 from firmware_py.daemon.stages import Stage
-from firmware_py.daemon.startup import ready_process, self_check
+from firmware_py.daemon.startup import ready_process, self_check, start_localisation
 from firmware_py.daemon.states import ACT_ON_ENTRY, TERMINAL, Go, State, StateMachine, Transition
 from firmware_py.daemon.summary import daemon_summary, tick_record
 from firmware_py.daemon.timing import OverrunWatch, TickPacer, TickTimes
 from firmware_py.devices.base import DeviceError
 from firmware_py.localization.estimator import HeadPose
+from firmware_py.localization.localizer import Located
 from firmware_py.paths import PathState
 
 __all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord", "body_bend_rad"]
+
+JOINT_HISTORY_TICKS = 50  # the joint commands of the last second: the bend when a frame was exposed
 
 # The one dispatch: each state's handler, a Daemon method below in this order. Each returns the next state (a Go,
 # with its reason) or None to stay; FOLLOW, GOAL, FAULT and SAFE also run on the tick they are entered.
@@ -58,12 +63,17 @@ class TickRecord:
     fixes: int = 0
     policy_steps: int = 0
     faults: dict[str, int] = field(default_factory=dict)  # faults that stopped the robot, by kind
+    located: int = 0  # localisation results taken (a frame the worker dropped as stale never gives one)
+    pose_age: TickTimes = field(default_factory=TickTimes)  # exposure → the tick that takes its result, ms
+    localisation: TickTimes = field(default_factory=TickTimes)  # each result's own compute (detect + pose), ms
 
 
 class Daemon:
     def __init__(self, cfg: Config, devices: Devices, controller: Controller, localizer: Localizer, clock: Clock,
                  recorder: TelemetrySink, log: EventLog, notifier: Notifier | None = None,
-                 perf_counter: Callable[[], float] = time.perf_counter):
+                 perf_counter: Callable[[], float] = time.perf_counter, compute_scale: float = 1.0):
+        """`compute_scale` K: each stage of the tick stretched to K× its own compute (firmware_py/compute_scale.py,
+        `sim_harness run --compute-scale`), to stand for a slower computer; 1 on the robot."""
         self.cfg, self.dev, self.controller, self.loc = cfg, devices, controller, localizer
         self.clock, self.rec, self.log, self.notifier, self.perf = clock, recorder, log, notifier, perf_counter
         self.gait = cfg.gait
@@ -78,13 +88,16 @@ class Daemon:
         self.overrun = OverrunWatch(cfg.recovery.overrun_fault_after_s)
         self.head, self.pan_history = HeadEstimate(), PanHistory()
         self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
+        self.joints_sent: deque[tuple[float, np.ndarray]] = deque(maxlen=JOINT_HISTORY_TICKS)  # (tick time, command)
         self.pan_meas_rad: float | None = None
         self.fix_rules = FixRules(cfg.localization, self.report)
         self.stop_requested: str | None = None
         self.fault_kind = ""  # of the fault FAULT is handling
         self.frame_id: int | None = None
+        self.located: Located | None = None  # the localisation result taken on this tick
         self.new_fix = self.policy_step_ran = False  # on this tick, for /tick
         self.exit_code = 0
+        self.stretch = ComputeStretch(compute_scale)  # marked at every stage boundary of a tick
         self.stage = Stage.STARTUP  # where the loop is: an unexpected exception reports it
 
     # ------------------------------------------------------------------------------------------ lifecycle
@@ -92,6 +105,7 @@ class Daemon:
         """Connect every device and self-check; STARTUP then straightens the body in the loop."""
         self.sm.since_s = self.clock.now()
         self_check(self.dev, self.log)
+        start_localisation(self.loc, self.log)  # warmed up before the first tick's deadline counts
         ready_process(self.cfg, self.log)
         if self.notifier:
             self.notifier.ready()
@@ -130,12 +144,24 @@ class Daemon:
     def finished(self) -> bool:
         return self.sm.state in TERMINAL
 
+    @property
+    def stage(self) -> Stage:
+        return self._stage
+
+    @stage.setter
+    def stage(self, stage: Stage) -> None:
+        """Entering a stage ends the one before: under a compute scale, that one is stretched now."""
+        self._stage = stage
+        self.stretch.mark()
+
     # --------------------------------------------------------------------------------------------- the tick
     def tick(self) -> State:
         t, p0 = self.clock.now(), self.perf()
         self.tick_index += 1
         self.new_fix = self.policy_step_ran = False
+        self.stretch.start()
         self._guarded(t, lambda: self._step(t))
+        self.stretch.stop()
         compute_s = self.perf() - p0
         miss = compute_s > self.tick_period_s
         self.stats.compute.add(compute_s * 1e3)
@@ -152,6 +178,7 @@ class Daemon:
         self._go(t, self._dispatch(t))
         if self.sm.state is not State.SAFE:  # SAFE sent its pose to the drivers itself
             self._go(t, self._actuate(t))
+        self.joints_sent.append((t, self.joint_cmd))
 
     def _dispatch(self, t: float) -> Go | None:
         """The current state's handler (HANDLERS), which returns the next state or None to stay."""
@@ -235,23 +262,40 @@ class Daemon:
 
     # ----------------------------------------------------------------------- what the handlers work with
     def _sense(self, t: float) -> None:
-        """The newest frame (never waiting: the loop owns the time), the pan angle, and a fix if one came."""
+        """The newest frame (never waiting: the loop owns the time) and the pan angle; the frame goes to the
+        localisation worker, and the newest result it finished comes back (never waiting for it either)."""
         self.stage = Stage.FRAME_READ
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
         self.stage = Stage.PAN_READ
         self.pan_meas_rad = self.pan_history.add_reading(t, self.links.pan.read_angle(t), self.pan_cmd_rad)
         self.frame_id = frame.frame_id if frame is not None else None
-        if frame is None:
-            return
-        self.stats.frames += 1
-        self.stage = Stage.LOCALISATION
-        fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
+        self.stats.frames += frame is not None
+        self.stage = Stage.LOCALISATION  # with the pan when the frame was exposed
+        located = self.loc.exchange(frame, None if frame is None else self.pan_history.at(frame.stamp_s))
+        self.located = located
+        if located is not None:
+            self._take(t, located)
+
+    def _take(self, t: float, located: Located) -> None:
+        """A localisation result: its age and cost counted, the frame to the recorder, the fix to the estimate
+        of the head, which carries it to now (its age drives the loss-of-fix rules)."""
+        self.stats.located += 1
+        self.stats.pose_age.add((t - located.frame.stamp_s) * 1e3)
+        self.stats.localisation.add(located.compute_s * 1e3)
         self.stage = Stage.TELEMETRY
-        self.rec.frame(frame, self.loc.last_detections, fix)  # references: encoded off the tick, if recorded
-        if fix is not None:
+        self.rec.frame(located.frame, located.detections, located.fix)  # references: encoded off the tick
+        if located.fix is not None:
             self.stats.fixes += 1
             self.new_fix = True
-            self.head.add_fix(fix, self.joint_cmd)
+            self.head.add_fix(located.fix, self._joints_at(located.frame.stamp_s))
+
+    def _joints_at(self, stamp_s: float) -> np.ndarray:
+        """The joint command in effect at stamp_s: the last one a tick before it sent (the bend of the head
+        when a frame was exposed; its result is taken a tick or more later)."""
+        for t_sent, cmd in reversed(self.joints_sent):
+            if t_sent < stamp_s:
+                return cmd
+        return self.joints_sent[0][1] if self.joints_sent else self.joint_cmd
 
     def _policy_step(self, t: float) -> Go | None:
         """The path task moved on to the head; GOAL if the target is reached, else the controller's step."""

@@ -12,7 +12,9 @@ from firmware_py.devices.camera_v4l2 import V4l2Camera
 from firmware_py.devices.dynamixel import Ax12aPanAxis
 from firmware_py.devices.maestro import MaestroJointBus
 from firmware_py.devices.realsense import RealsenseCamera
+from firmware_py.localization.localizer import Localizer
 from firmware_py.localization.localizer import build_localizer as build_localizer_from_files
+from firmware_py.localization.worker import LocalizationWorker
 
 
 def policy_expectation(cfg: Config):
@@ -75,9 +77,19 @@ def build_devices(cfg: Config, clock, camera=None, pan_port: str | None = None,
     )
 
 
-def build_localizer(cfg: Config):
+def build_localizer(cfg: Config) -> Localizer:
+    """The localiser itself (detector, estimator, the pan's owner): inline in the loop, or inside the worker."""
     loc = cfg.localization
     return build_localizer_from_files(loc.intrinsics_file, loc.marker_map_file,
                                       cfg.robot.camera_ahead_of_pan_axis_m, cfg.robot.camera_height_m,
                                       cfg.pan.limit_rad, loc.decimate, loc.roi_tracking, cfg.pan.aim,
-                                      loc.estimator)
+                                      loc.estimator, loc.detector_threads)
+
+
+def build_localisation(cfg: Config, clock_now, compute_scale: float = 1.0) -> Localizer | LocalizationWorker:
+    """What the daemon localises with: the worker beside the tick (`localization.worker: thread`, on
+    localization.worker_cpus, its stages stretched `compute_scale`×) or the localiser inline."""
+    localizer = build_localizer(cfg)
+    if cfg.localization.worker == "inline":
+        return localizer
+    return LocalizationWorker(localizer, clock_now, compute_scale, cfg.localization.worker_cpus)

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 if TYPE_CHECKING:
     from firmware_py.devices.base import Frame
     from firmware_py.localization.estimator import HeadPose
+    from firmware_py.localization.localizer import Located
     from firmware_py.localization.pan_aim import PanAim
 
 
@@ -57,12 +58,15 @@ class Notifier(Protocol):
 
 
 class Localizer(Protocol):
-    """Frames in, head poses out (firmware_py/localization/localizer.py), with the pan's one owner beside it
-    (`pan`: every pan command comes from it)."""
+    """Frames in, head poses out, with the pan's one owner beside it (`pan`: every pan command comes from it):
+    the worker beside the tick (firmware_py/localization/worker.py) or the same work inline
+    (firmware_py/localization/localizer.py, `localization.worker: inline`)."""
 
     pan: PanAim
 
-    def update(self, frame: Frame, pan_angle_at_capture_rad: float) -> HeadPose | None: ...
+    def start(self) -> None: ...  # before the first tick: the worker's thread, the detector warmed up
+
+    def exchange(self, frame: Frame | None, pan_angle_at_capture_rad: float | None) -> Located | None: ...
 
     def last_detection_ids(self) -> list[int]: ...
 

@@ -19,6 +19,10 @@ def daemon_summary(d) -> dict:
         "tick_p50_ms": ct.percentile(50),
         "tick_p99_ms": ct.percentile(99),
         "tick_max_ms": ct.max_ms,
+        "pose_age_p50_ms": stats.pose_age.percentile(50),  # a frame's exposure → the tick that took its result
+        "pose_age_p99_ms": stats.pose_age.percentile(99),
+        "pose_age_max_ms": stats.pose_age.max_ms,
+        "localisation": localisation_summary(d),
         "progress_m": None if d.path_state is None else d.path_state.progress_m,
         "faults": dict(stats.faults),
         "faults_seen": dict(sorted(d.report.seen.items())),
@@ -31,6 +35,16 @@ def daemon_summary(d) -> dict:
             for tr in d.sm.history
         ],
     }
+
+
+def localisation_summary(d) -> dict:
+    """How the frames went through localisation: handed over, dropped as stale, located, each result's compute."""
+    loc, stats = d.loc, d.stats
+    return {"worker": type(loc).__name__, "placement": getattr(loc, "placement", ""),
+            "frames_handed_over": getattr(loc, "handed_over", stats.frames),
+            "frames_dropped_stale": getattr(loc, "dropped_stale", 0), "frames_located": stats.located,
+            "compute_p50_ms": stats.localisation.percentile(50), "compute_p99_ms": stats.localisation.percentile(99),
+            "compute_max_ms": stats.localisation.max_ms, "compute_scale": d.stretch.scale}
 
 
 def tick_record(d, t_s: float, compute_s: float, deadline_miss: bool) -> dict:

@@ -18,6 +18,7 @@ Corners are shifted back into full-frame pixels, and a tag's pose is solved from
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import cv2
@@ -106,6 +107,23 @@ class Detection:
     @property
     def camera_in_tag_m(self) -> np.ndarray:
         return camera_in_tag_m(self.pose_R, self.pose_t)
+
+
+@dataclass
+class DetectWork:
+    """What the detector's searches cost: regions searched, their decimated pixels, the quads decoded, and the
+    time spent in C (OpenCV's crop conversion and pupil-apriltags, both with the GIL released)."""
+
+    regions: int = 0
+    decimated_px: float = 0.0
+    tags: int = 0
+    c_s: float = 0.0
+
+    def add_region(self, c_s: float, decimated_px: float, tags: int) -> None:
+        self.regions += 1
+        self.decimated_px += decimated_px
+        self.tags += tags
+        self.c_s += c_s
 
 
 _NEXT = np.array([1, 2, 3, 0])  # each corner's successor around the quad
@@ -243,6 +261,7 @@ class TagDetector:
         self._last: dict[int, np.ndarray] = {}  # id → corners of the last sighting (for the ROI)
         self._calls = 0
         self.last_path = "none"  # "roi" or "full": which path produced the last `track` result
+        self.work = DetectWork()  # what the searches cost so far (the worker's compute scale and cost model)
 
     # -- public -------------------------------------------------------------------------------------------
     def detect(self, gray: np.ndarray, intrinsics: CameraIntrinsics, tag_size_m: float,
@@ -427,6 +446,7 @@ class TagDetector:
             return []
         # the C detector reads quad_decimate on every call, so one detector serves every decimation
         self._detector.tag_detector_ptr.contents.quad_decimate = float(decimate)
+        t_c = time.perf_counter()
         if intr.has_distortion:
             mx, my = self._undistort_maps(intr, image.shape[:2])
             img = cv2.remap(image, mx[y0:y1, x0:x1], my[y0:y1, x0:x1], cv2.INTER_LINEAR)
@@ -438,6 +458,7 @@ class TagDetector:
         # its pose is solved with the principal point in that convention and the corners are shifted back
         params = (intr.fx, intr.fy, intr.cx - x0 + 0.5, intr.cy - y0 + 0.5)
         raw = self._detector.detect(img, estimate_pose, params, float(tag_size_m))
+        self.work.add_region(time.perf_counter() - t_c, (x1 - x0) * (y1 - y0) / (decimate * decimate), len(raw))
         off = np.array([x0 - 0.5, y0 - 0.5])
         shift = np.array([[1.0, 0.0, off[0]], [0.0, 1.0, off[1]], [0.0, 0.0, 1.0]])
         camera_k = (intr.fx, intr.fy, intr.cx, intr.cy)
