@@ -84,8 +84,8 @@ calibrate: install
 	$(if $(filter pan-zero,$(CAL_STEPS)),$(PY) -m calibration pan-zero --config $(CONFIG) --write)
 	$(if $(filter servo-trim,$(CAL_STEPS)),$(PY) -m calibration servo-trim --config $(CONFIG) --write)
 
-soak: install  ## 10 minutes at real time: deadline misses, tick jitter, memory growth (build/soak.json)
-	$(PY) -m sim_harness.soak --duration $(or $(SOAK_S),600) --json build/soak.json
+soak: install  ## 10 minutes at real time: deadline misses, tick jitter, memory growth (build/soak.json); SOAK_SCALE=K: a K× slower computer
+	$(PY) -m sim_harness.soak --duration $(or $(SOAK_S),600) --compute-scale $(or $(SOAK_SCALE),1) --json $(or $(SOAK_JSON),build/soak.json)
 
 # Training (docs/training.md). `make train`: the shipped hierarchical policy from scratch, exported, evaluated.
 SWEEP ?= policies/runs/sweep

@@ -3,19 +3,26 @@
 Figures: deadline misses (ticks whose compute exceeded the period), tick-start jitter (how late each tick
 starts against its fixed 50 Hz schedule, paced by the daemon's own TickPacer; p50/p99/max), and the growth
 of the process's resident memory after the first minute. Frames are rendered in a worker process
-(AsyncRenderedCamera), so they arrive with latency, as a real camera's do. The robot follows the paper's
-circle lap after lap (LOS unless a policy is given). The harness's own ground-truth lists are trimmed as it goes: the soak measures the daemon, not them.
+(AsyncRenderedCamera), so they arrive with latency, as a real camera's do, and localised on the daemon's own
+worker thread beside the tick. The robot follows the paper's circle lap after lap (LOS unless a policy is
+given). `--compute-scale K` (`make soak SOAK_SCALE=K`): every stage of the tick and the worker stretched K×.
+
+The harness's own ground-truth lists are trimmed as it goes (the soak measures the daemon's memory, not
+theirs); the tracking figures come afterwards from the whole run as recorded in its run directory (/truth
+and /tick, sim_harness.analysis: what `make analyze` reports), and the daemon's own progress beside them.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
 import tempfile
 
 from firmware_py import strict_json
-from firmware_py.config import load_config
+from firmware_py.cli_args import OneLineParser, float_in
+from firmware_py.config import HarnessCfg, load_config
+from sim_harness.analysis.load import load_run
+from sim_harness.analysis.summary import summarize
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 PAGE_MB = os.sysconf("SC_PAGE_SIZE") / 1e6
@@ -26,10 +33,14 @@ def rss_mb() -> float:
         return int(fh.read().split()[1]) * PAGE_MB
 
 
+TARGET_DISTANCE_M = 1e5  # a target it never reaches: lap after lap (within the loader's range)
+
+
 def soak(duration_s: float, controller: str = "los", policy: str | None = None, out_dir: str | None = None,
-         warmup_s: float = 60.0) -> dict:
+         warmup_s: float = 60.0, compute_scale: float = 1.0) -> dict:
     cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=controller, policy=policy, path="circle:r=2",
-                         start=[-0.25, 2.0, 3.1416], duration=duration_s, target_distance=1e5)
+                         start=[-0.25, 2.0, 3.1416], duration=duration_s, target_distance=TARGET_DISTANCE_M,
+                         compute_scale=compute_scale)
     cfg = cfg.replace(rates=dataclasses.replace(cfg.rates, lock_memory=True))  # as on the robot
     out_dir = out_dir or tempfile.mkdtemp(prefix="soak-")
     h = Harness(cfg, DEFAULT_CONFIG, out_dir, True, sys.stderr, realtime=True)
@@ -48,6 +59,7 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
     base = next((m for t, m in rss if t >= warmup_s), rss[0][1])
     return {
         "soak_duration_s": duration_s,
+        "soak_compute_scale": compute_scale,
         "soak_ticks": summary["daemon"]["ticks"],
         "soak_deadline_misses": summary["deadline_misses"],
         "soak_tick_p99_ms": summary["tick_p99_ms"],
@@ -62,20 +74,45 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
         "soak_rss_end_mb": rss[-1][1],
         "soak_rss_growth_mb": rss[-1][1] - base,
         "soak_final_state": summary["final_state"],
-        "soak_progress_m": summary["progress_m"],
+        "soak_pose_age_p50_ms": summary["pose_age_p50_ms"],
+        "soak_pose_age_p99_ms": summary["pose_age_p99_ms"],
+        "soak_frames_dropped_stale": summary["daemon"]["localisation"]["frames_dropped_stale"],
+        "soak_daemon_progress_m": summary["daemon"]["progress_m"],  # what the daemon counted, from its estimate
+        **whole_run_figures(run.run_dir),
         "soak_run_dir": run.run_dir,
     }
 
 
+def whole_run_figures(run_dir: str | None) -> dict:
+    """Tracking figures of the whole run, from its run directory (what `make analyze` reports)."""
+    if run_dir is None:
+        return {}
+    s, _ = summarize(load_run(run_dir))
+    keys = ("progress_m", "converged", "convergence_time_s", "cross_track_mean_m", "cross_track_p95_m",
+            "localization_error_mean_m", "marker_visible_frac")
+    return {f"soak_{k}": s.get(k) for k in keys}
+
+
+def _scale_range() -> tuple[float, float]:
+    meta = next(f.metadata for f in dataclasses.fields(HarnessCfg) if f.name == "compute_scale")
+    return meta["lo"], meta["hi"]
+
+
+scale_arg = float_in(*_scale_range())  # the config key's own range (harness.compute_scale)
+
+
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim_harness.soak", description=__doc__.split("\n")[0])
+    p = OneLineParser(prog="python -m sim_harness.soak", description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=600.0, help="real seconds (default 600)")
     p.add_argument("--controller", default="los", choices=["los", "policy", "gait"])
     p.add_argument("--policy", help="ONNX policy for --controller policy")
     p.add_argument("--out", help="run root directory")
     p.add_argument("--json", default="build/soak.json", help="where to write the figures")
+    p.add_argument("--compute-scale", type=scale_arg, default=1.0, metavar="K",
+                   help="every stage's compute stretched to K× (a slower robot computer; docs/performance.md)")
     args = p.parse_args(argv)
-    figures = soak(args.duration, args.controller, args.policy, args.out, warmup_s=min(60.0, args.duration / 4))
+    figures = soak(args.duration, args.controller, args.policy, args.out, warmup_s=min(60.0, args.duration / 4),
+                   compute_scale=args.compute_scale)
     os.makedirs(os.path.dirname(args.json) or ".", exist_ok=True)
     with open(args.json, "w") as fh:
         strict_json.dump(figures, fh, indent=2)
