@@ -62,8 +62,8 @@ install-service:
 clean:
 	rm -rf build .pytest_cache
 
-bench: install
-	$(PY) -m policies.bench --out build/bench.json
+bench: install  ## BENCH_SCALE=K: the loop on a K× slower computer (the loop's ms targets scale with K)
+	$(PY) -m policies.bench --out $(or $(BENCH_JSON),build/bench.json) $(if $(BENCH_SCALE),--compute-scale $(BENCH_SCALE))
 
 logs: install  ## copy new runs from the robot (ROBOT=user@host[:/dir]) or a local folder into logs/
 	@test -n "$(ROBOT)" || { echo "usage: make logs ROBOT=user@host[:/dir] | ROBOT=/local/dir [LOGS=logs]" >&2; exit 2; }

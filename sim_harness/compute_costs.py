@@ -8,7 +8,8 @@ every run, whatever the machine is doing.
 
 - detection: intercept + per region searched + per 1000 decimated pixels searched + per quad decoded (what
   the detector did: firmware_py.localization.detector.DetectWork);
-- pose: intercept + per tag detected, and nothing when no mapped tag was found (no solve).
+- pose: intercept + per tag detected + per start of the solve (1 when tracked from the last pose; a search
+  from scratch, after a lost view, starts from several), and nothing when no tag was found (no solve).
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ class CostModel:
     detect_per_tag_ms: float  # per quad decoded
     pose_ms: float  # intercept, when a solve runs
     pose_per_tag_ms: float
+    pose_per_start_ms: float
     measured_on: str = ""  # machine, load, date, frames
 
     @staticmethod
@@ -39,13 +41,13 @@ class CostModel:
         w = located.work
         solved = bool(located.detections)
         return (np.array([1.0, w.regions, w.decimated_px / 1e3, w.tags]),
-                np.array([float(solved), float(len(located.detections)) * solved]))
+                np.array([float(solved), float(len(located.detections)) * solved, float(located.solve_starts)]))
 
     def seconds(self, located: Located) -> float:
         """The modelled compute of this result (detection and pose), K = 1."""
         det, pose = self.features(located)
         ms = float(det @ [self.detect_ms, self.detect_per_region_ms, self.detect_per_kpx_ms, self.detect_per_tag_ms])
-        ms += float(pose @ [self.pose_ms, self.pose_per_tag_ms])
+        ms += float(pose @ [self.pose_ms, self.pose_per_tag_ms, self.pose_per_start_ms])
         return max(0.0, ms) * 1e-3
 
     @classmethod

@@ -25,6 +25,7 @@ import numpy as np
 import pupil_apriltags
 
 from firmware_py.angles import wrap_angle
+from firmware_py.compute_scale import ComputeStretch
 from firmware_py.config import load_config
 from firmware_py.daemon.factory import build_localizer
 from firmware_py.devices.base import Frame
@@ -76,18 +77,20 @@ def record_run(duration_s: float = 60.0, controller: str = "los", path: str = "c
     return run, log
 
 
-def replay(cfg, log: LocalizerCalls) -> dict:
-    """Time ours and the full-frame baseline on every recorded frame and compare them (see the docstring)."""
+def replay(cfg, log: LocalizerCalls, compute_scale: float = 1.0) -> dict:
+    """Time ours and the full-frame baseline on every recorded frame and compare them (see the docstring).
+    `compute_scale` K: ours stretched K× as on the worker (firmware_py/compute_scale.py); the baseline is not."""
     ours = build_localizer(cfg)
+    ours.warm_up()  # as the daemon's worker is before its first frame
     baseline = pupil_apriltags.Detector(families=ours.marker_map.tag_family)  # the defaults a user gets
     try:
-        return _replay(ours, baseline, log)
+        return _replay(ours, baseline, log, ComputeStretch(compute_scale))
     finally:
         ours.close()
         free_detector(baseline)  # never leave a bare Detector to its own __del__ (it can segfault)
 
 
-def _replay(ours, baseline, log: LocalizerCalls) -> dict:
+def _replay(ours, baseline, log: LocalizerCalls, stretch: ComputeStretch) -> dict:
     intr, size = ours.intrinsics, ours.marker_map.tag_size_m
     camera_params = (intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5)  # AprilTag's pixel-centre convention
     t_ours, t_base, corner_diff, pose_dxy, pose_dyaw = [], [], [], [], []
@@ -98,9 +101,9 @@ def _replay(ours, baseline, log: LocalizerCalls) -> dict:
         shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
         if n % 2 == 0:
             base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
-            located, to = _time(ours.locate, frame, pan, followed_id)
+            located, to = _time(ours.locate, frame, pan, followed_id, None, stretch)
         else:
-            located, to = _time(ours.locate, frame, pan, followed_id)
+            located, to = _time(ours.locate, frame, pan, followed_id, None, stretch)
             base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
         pose = ours.take(located).fix
         n += 1

@@ -2,10 +2,15 @@
 (the sections of `make bench`, whose driver, with the training figure and the targets, is policies/bench.py).
 
 - harness run: the unchanged daemon in the lock-step harness on the paper's circle (LOS, 60 s simulated,
-  3000 ticks); a whole tick's compute (frame to bytes sent), p50/p99/max, against the 20 ms budget;
+  3000 ticks); a whole tick's compute (frame to bytes sent, detection beside it on the worker), p50/p99/max,
+  against the 20 ms budget, and against the same run with detection inline in the tick (the baseline, as the
+  loop was before issue 24);
 - localisation: the run's frames replayed (sim_harness.localization_vs_baseline): ours per frame against
   pupil-apriltags with its defaults on the full frame, timed frame by frame in the same process, with the
-  corner and pose agreement;
+  corner and pose agreement; and the lock-step worker's cost model (sim_harness/compute_costs.py) against the
+  same frames' measured compute;
+- real time: the daemon at real time at 30 fps, its worker thread beside the tick, against the same with
+  detection inline, interleaved: tick compute, deadline misses, pose age (the GIL's effect on the tick);
 - localisation on noisy synthetic frames (σ = 2 grey levels, where a full-frame threshold is slow);
 - policy inference (onnxruntime, our session against a default one) and the rest of the tick: the gait,
   the servo frame's encoding, and send_angles (encoding + write into the Maestro twin);
@@ -14,7 +19,11 @@
 """
 from __future__ import annotations
 
+import argparse
+import math
 import os
+import sys
+import tempfile
 import time
 
 import gymnasium as gym
@@ -22,18 +31,22 @@ import mujoco
 import numpy as np
 import onnxruntime as ort
 
-from firmware_py.config import load_config
+from firmware_py.config import load_config, with_changes
 from firmware_py.controllers.base import ControlOutput
 from firmware_py.controllers.onnx_policy import OnnxPolicy
-from firmware_py.daemon.factory import build_joints
+from firmware_py.daemon.factory import build_joints, build_localizer
+from firmware_py.devices.base import Frame
 from firmware_py.localization.detection_timing import bench_detection
 from firmware_py.observation import LAYOUTS
 from sim_harness import model as sim
+from sim_harness.compute_costs import CostModel
 from sim_harness.envs.vector_env import BatchedSnakeEnv
-from sim_harness.localization_vs_baseline import record_run, replay
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
+from sim_harness.localization_vs_baseline import LocalizerCalls, record_run, replay
 from sim_harness.twins import MaestroTwin
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+CONFIG_30FPS = os.path.join(HERE, "configs", "harness_30fps.yaml")
 
 
 def _pcts(xs_ms, prefix: str) -> dict:
@@ -42,14 +55,95 @@ def _pcts(xs_ms, prefix: str) -> dict:
             f"{prefix}_max_ms": float(np.max(ms))}
 
 
-def bench_harness_and_localisation(duration_s: float = 60.0) -> dict:
-    run, calls = record_run(duration_s)
-    ct = run.daemon.stats.compute
-    budget_ms = 1e3 / run.cfg.rates.tick_hz
-    out = {"tick_count": int(ct.n), "tick_p50_ms": ct.percentile(50), "tick_p99_ms": ct.percentile(99),
-           "tick_max_ms": ct.max_ms, "tick_p99_vs_budget": ct.percentile(99) / budget_ms,
-           "tick_deadline_misses": int(run.daemon.stats.deadline_misses)}
-    out.update(replay(run.cfg, calls))
+def _tick_figures(run, prefix: str) -> dict:
+    ct, stats = run.daemon.stats.compute, run.daemon.stats
+    return {f"{prefix}_count": int(ct.n), f"{prefix}_p50_ms": ct.percentile(50), f"{prefix}_p99_ms": ct.percentile(99),
+            f"{prefix}_max_ms": ct.max_ms, f"{prefix}_deadline_misses": int(stats.deadline_misses),
+            f"{prefix}_pose_age_p50_ms": stats.pose_age.percentile(50)}
+
+
+def circle_run(duration_s: float, compute_scale: float = 1.0, worker: str = "thread", realtime: bool = False,
+               config: str = DEFAULT_CONFIG):
+    """The paper's circle with LOS (a target never reached), nothing written; `worker`: localization.worker."""
+    cfg = with_overrides(load_config(config), controller="los", path="circle:r=2", start=[-0.25, 2.0, math.pi],
+                         duration=duration_s, target_distance=1e5, compute_scale=compute_scale)
+    cfg = with_changes(cfg, {"localization.worker": worker}, "the bench")
+    with tempfile.TemporaryDirectory() as tmp:
+        return Harness(cfg, config, tmp, record=False, realtime=realtime).run()
+
+
+def bench_harness_and_localisation(duration_s: float = 60.0, compute_scale: float = 1.0) -> dict:
+    """The lock-step run with the worker (its frames recorded), the same run inline (the tick as it was),
+    the replay of the frames, and the cost model against them."""
+    run, calls = record_run(duration_s, compute_scale=compute_scale)
+    out = _tick_figures(run, "tick")
+    out["tick_p99_vs_budget"] = out["tick_p99_ms"] / (1e3 / run.cfg.rates.tick_hz)
+    inline = _tick_figures(circle_run(duration_s / 2, compute_scale, worker="inline"), "tick_inline")
+    out.update(inline)
+    out["tick_p99_vs_inline"] = out["tick_p99_ms"] / inline["tick_inline_p99_ms"]
+    out.update(replay(run.cfg, calls, compute_scale))
+    out.update(cost_model_check(run.cfg, calls))
+    return out
+
+
+def measured_costs(cfg, calls: LocalizerCalls, passes: int = 3) -> tuple[list, np.ndarray]:
+    """Each recorded frame located `passes` times by a fresh localiser (the same inputs, so the same work),
+    plus each frame searched whole at the configured decimation: (results of the first pass and the full-frame
+    searches, (N, 2) least detection and pose ms of each row over the passes)."""
+    times, located = [], []
+    for _ in range(passes):
+        loc = build_localizer(cfg)
+        loc.warm_up()
+        these = []
+        for n, (_, image, pan, stamp, followed_id) in enumerate(calls.calls):
+            these.append(loc.take(loc.locate(Frame(image=image, stamp_s=stamp, frame_id=n), pan, followed_id)))
+        loc.roi_tracking = False  # the same frames searched whole (the cost of a full scan, which tracking avoids)
+        loc.estimator.reset()
+        for n, (_, image, pan, stamp, followed_id) in enumerate(calls.calls):
+            these.append(loc.locate(Frame(image=image, stamp_s=stamp, frame_id=n), pan, followed_id))
+        loc.close()
+        rows = [(r.detect_s * 1e3, r.pose_s * 1e3) for r in these]
+        times.append(rows)
+        located = these
+    return located, np.min(np.array(times), axis=0)
+
+
+def fit_costs(cfg, calls: LocalizerCalls, passes: int = 3) -> tuple[CostModel, list, np.ndarray]:
+    """The cost model fitted to the recorded frames (measured_costs); (model, results, measured ms)."""
+    located, ms = measured_costs(cfg, calls, passes)
+    feats = [CostModel.features(r) for r in located]
+    det_x, pose_x = np.array([f[0] for f in feats]), np.array([f[1] for f in feats])
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    note = (f"{len(calls.calls)} frames of the lock-step circle run, tracked and searched whole, least of "
+            f"{passes} passes; {os.cpu_count()} cores, load average {load:.1f}, {time.strftime('%Y-%m-%d')}")
+    return CostModel.fit(det_x, ms[:, 0], pose_x, ms[:, 1], note), located, ms
+
+
+def cost_model_check(cfg, calls: LocalizerCalls) -> dict:
+    """The stored cost model against this run's frames measured now (one pass): how far the model is from this
+    machine today (its ratio) and how well it follows frame to frame (its median relative error)."""
+    model = CostModel.load()
+    located, ms = measured_costs(cfg, calls, passes=1)
+    measured = ms.sum(axis=1)
+    modelled = np.array([model.seconds(r) * 1e3 for r in located])
+    n = len(calls.calls)  # the first n rows are the tracked frames, the rest the full scans
+    return {"cost_model_vs_measured_p50": float(np.median(modelled[:n]) / np.median(measured[:n])),
+            "cost_model_full_scan_vs_measured_p50": float(np.median(modelled[n:]) / np.median(measured[n:])),
+            "cost_model_rel_err_p50": float(np.median(np.abs(modelled - measured) / measured))}
+
+
+def bench_realtime(duration_s: float = 20.0, repeats: int = 1) -> dict:
+    """The daemon at real time at 30 fps: its worker thread beside the tick against detection inline, run after
+    run in this process (interleaved `repeats` times); the worst of each kind's runs is reported."""
+    worst: dict[str, dict] = {}
+    for _ in range(repeats):
+        for worker, prefix in (("thread", "rt_tick"), ("inline", "rt_tick_inline")):
+            figures = _tick_figures(circle_run(duration_s, worker=worker, realtime=True, config=CONFIG_30FPS), prefix)
+            old = worst.get(prefix)
+            if old is None or figures[f"{prefix}_p99_ms"] > old[f"{prefix}_p99_ms"]:
+                worst[prefix] = figures
+    out = {k: v for figures in worst.values() for k, v in figures.items()}
+    out["rt_tick_p99_vs_inline"] = out["rt_tick_p99_ms"] / out["rt_tick_inline_p99_ms"]
     return out
 
 
@@ -189,3 +283,28 @@ def bench_randomised_env(steps: int = 300, repeats: int = 3, n: int = 16) -> dic
         env.close()
     nominal, randomised = float(np.median(times["nominal"])), float(np.median(times["randomised"]))
     return {"randomised_env_steps_per_s": steps * n / randomised, "randomised_vs_nominal_env_speed": nominal / randomised}
+
+
+def main(argv=None) -> int:
+    """`python -m sim_harness.stage_timing costs [--write]`: the lock-step worker's cost model measured."""
+    p = argparse.ArgumentParser(prog="python -m sim_harness.stage_timing", description=main.__doc__)
+    p.add_argument("what", choices=["costs"], help="costs: fit the cost model to a harness run's frames")
+    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds of the run whose frames are used")
+    p.add_argument("--passes", type=int, default=3, help="each frame's time: the least of this many passes")
+    p.add_argument("--write", action="store_true", help="store it (sim_harness/configs/compute_costs.json)")
+    args = p.parse_args(argv)
+    run, calls = record_run(args.duration)
+    model, located, ms = fit_costs(run.cfg, calls, args.passes)
+    modelled = np.array([model.seconds(r) * 1e3 for r in located])
+    measured = ms.sum(axis=1)
+    print(model)
+    print(f"frames {len(located)}: measured p50 {np.median(measured):.3f} ms, modelled p50 {np.median(modelled):.3f} ms, "
+          f"relative error p50 {np.median(np.abs(modelled - measured) / measured):.2f}")
+    if args.write:
+        model.save()
+        print("written sim_harness/configs/compute_costs.json", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -152,7 +152,7 @@ def test_the_lockstep_worker_delivers_after_k_times_the_modelled_cost(tmp_path):
     cfg = scene_config(tmp_path)
     fs = frames(cfg, 3)  # (their stamps do not matter here: the worker's clock does)
     clock = SimClock()
-    costs = CostModel(10.0, 0.0, 0.0, 0.0, 5.0, 0.0)  # 15 ms whenever a tag is found
+    costs = CostModel(10.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0)  # 15 ms whenever a tag is found
     worker = LockstepWorker(build_localizer(cfg), clock.now, compute_scale=3.0, costs=costs)
     worker.start()
     try:

@@ -46,6 +46,7 @@ class Located:
     detect_s: float  # the detection stage's own time, of which `work.c_s` in C with the GIL released
     pose_s: float  # the pose stage's own time (Python and numpy: the GIL held)
     work: DetectWork  # the searches: regions, decimated pixels, tags decoded
+    solve_starts: int = 0  # starts of the solve that gave the fix (1: tracked from the last pose); 0: no fix
 
     @property
     def compute_s(self) -> float:
@@ -104,7 +105,8 @@ class Localizer:
         pose_s = time.perf_counter() - t1
         if stretch is not None:
             stretch.stretch(pose_s)
-        return Located(frame, float(pan_angle_at_capture_rad), dets, fix, detect_s, pose_s, work)
+        starts = self.estimator.last_solution.n_starts if fix is not None else 0
+        return Located(frame, float(pan_angle_at_capture_rad), dets, fix, detect_s, pose_s, work, starts)
 
     def _detect(self, frame, pan: float, followed_id: int | None) -> list[Detection]:
         gray = frame.image  # grey or BGR: the detector turns only the crops it searches grey
