@@ -134,3 +134,30 @@ def test_install_into_destdir(tmp_path):
     subprocess.run(["bash", str(SYSTEMD / "install.sh"), str(dest), "/opt/snake"], check=True, timeout=30,
                    capture_output=True)
     assert cfg.read_text() == "mine: true\n"  # the operator's config is never overwritten
+
+
+def _dropin(name: str) -> dict[str, str]:
+    lines = (SYSTEMD / "snake-controller.service.d" / f"{name}.conf.example").read_text().splitlines()
+    return dict(ln.split("=", 1) for ln in (x.strip() for x in lines) if "=" in ln and not ln.startswith("#"))
+
+
+def _cpus(text: str) -> set[int]:
+    """systemd's CPU list: numbers and ranges (1-3), separated by spaces or commas."""
+    out: set[int] = set()
+    for part in text.replace(",", " ").split():
+        lo, _, hi = part.partition("-")
+        out |= set(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def test_the_realtime_dropin_gives_the_cores_robot_yaml_uses():
+    """The unit's CPUAffinity is the loop's core and the localisation worker's, and nothing of core 0 (the
+    kernel's interrupts, the rest of the system); the worker's detector threads fit its cores."""
+    from firmware_py.config import load_config
+
+    cfg = load_config(str(SYSTEMD.parent / "firmware_py/configs/robot.yaml"), require_files=False)
+    loop, worker = set(cfg.rates.loop_cpus), set(cfg.localization.worker_cpus)
+    assert loop and worker and not loop & worker  # the loop's core is its own
+    assert _cpus(_dropin("realtime")["CPUAffinity"]) == loop | worker and 0 not in loop | worker
+    assert cfg.localization.detector_threads <= len(worker)
+    assert _dropin("realtime")["CPUSchedulingResetOnFork"] == "yes"  # the worker's thread is not FIFO

@@ -20,6 +20,8 @@ rates:
   physics_step_s: 0.01           # harness and training only (2 steps per tick; docs/sim_model.md)
   tick_spin_ms: 0                # 0: sleep to the deadline; with the real-time drop-in (SCHED_FIFO) the wake-up is prompt
   lock_memory: true                 # mlockall at start-up (the unit sets LimitMEMLOCK=infinity)
+  loop_cpus: [3]                 # a 4-core board: the loop on core 3 (the realtime drop-in's CPUAffinity=1 2 3)
+  gil_switch_ms: 1.0             # the tick waits ≤ this for the worker's Python to hand the GIL back (docs/performance.md)
 
 localization:
   intrinsics_file: intrinsics_d435i_640x480.yaml
@@ -29,6 +31,9 @@ localization:
   fix_slow_after_s: 0.5          # no marker fix for this long: gait amplitude scaled down
   fix_stop_after_s: 2.0          # no fix for this long: stop safely rather than steer blind
   slow_amplitude_scale: 0.5
+  worker: thread                 # detection and the pose beside the tick (firmware_py/localization/worker.py)
+  worker_cpus: [1, 2]            # the worker and the detector's threads: cores 1 and 2 (core 0: interrupts, system)
+  detector_threads: 1            # pupil-apriltags' own threads; measured on 2 cores in docs/performance.md
   estimator:                     # the pose solver's and pan aim's tuning (firmware_py/localization/estimator.py)
     switch_margin_deg: 15.0      # keep the current marker while the pan reaches it with this to spare
     min_decision_margin: 0.0     # AprilTag decision margin below which a detection is ignored

@@ -112,7 +112,8 @@ class Detection:
 @dataclass
 class DetectWork:
     """What the detector's searches cost: regions searched, their decimated pixels, the quads decoded, and the
-    time spent in C (OpenCV's crop conversion and pupil-apriltags, both with the GIL released)."""
+    calling thread's CPU time in C (OpenCV's crop conversion and pupil-apriltags, both with the GIL released;
+    with detector_threads > 1 the detector's own threads' time is not in it)."""
 
     regions: int = 0
     decimated_px: float = 0.0
@@ -446,7 +447,7 @@ class TagDetector:
             return []
         # the C detector reads quad_decimate on every call, so one detector serves every decimation
         self._detector.tag_detector_ptr.contents.quad_decimate = float(decimate)
-        t_c = time.perf_counter()
+        t_c = time.thread_time()  # CPU time: the C below runs on this thread (detector_threads 1)
         if intr.has_distortion:
             mx, my = self._undistort_maps(intr, image.shape[:2])
             img = cv2.remap(image, mx[y0:y1, x0:x1], my[y0:y1, x0:x1], cv2.INTER_LINEAR)
@@ -458,7 +459,7 @@ class TagDetector:
         # its pose is solved with the principal point in that convention and the corners are shifted back
         params = (intr.fx, intr.fy, intr.cx - x0 + 0.5, intr.cy - y0 + 0.5)
         raw = self._detector.detect(img, estimate_pose, params, float(tag_size_m))
-        self.work.add_region(time.perf_counter() - t_c, (x1 - x0) * (y1 - y0) / (decimate * decimate), len(raw))
+        self.work.add_region(time.thread_time() - t_c, (x1 - x0) * (y1 - y0) / (decimate * decimate), len(raw))
         off = np.array([x0 - 0.5, y0 - 0.5])
         shift = np.array([[1.0, 0.0, off[0]], [0.0, 1.0, off[1]], [0.0, 0.0, 1.0]])
         camera_k = (intr.fx, intr.fy, intr.cx, intr.cy)

@@ -43,8 +43,8 @@ class Located:
     pan_rad: float  # the pan angle at its exposure, as used
     detections: list[Detection]
     fix: HeadPose | None
-    detect_s: float  # the detection stage's own time, of which `work.c_s` in C with the GIL released
-    pose_s: float  # the pose stage's own time (Python and numpy: the GIL held)
+    detect_s: float  # the detection stage's CPU time (its thread's), of which `work.c_s` in C with the GIL released
+    pose_s: float  # the pose stage's CPU time (Python and numpy: the GIL held)
     work: DetectWork  # the searches: regions, decimated pixels, tags decoded
     solve_starts: int = 0  # starts of the solve that gave the fix (1: tracked from the last pose); 0: no fix
 
@@ -87,7 +87,7 @@ class Localizer:
         """Markers and head pose of one frame, the pan at its exposure and the board the pan followed when it was
         handed over given; the detector and estimator only. `stretch`: the compute scale (compute_scale.py), each
         stage stretched as it holds the CPU (detection's C with the GIL released, the rest holding it)."""
-        t0 = time.perf_counter()
+        t0 = time.thread_time()  # the stages' own compute: this thread's CPU time (not waits, not other processes)
         work0 = self.detector.work
         self.detector.work = DetectWork()
         try:
@@ -95,14 +95,14 @@ class Localizer:
             work = self.detector.work
         finally:
             self.detector.work = work0
-        detect_s = time.perf_counter() - t0
+        detect_s = time.thread_time() - t0
         if stretch is not None:
             stretch.stretch(work.c_s, spin_releasing_gil)
             stretch.stretch(detect_s - work.c_s)
-        t1 = time.perf_counter()
+        t1 = time.thread_time()
         fix = self.estimator.update(dets, pan_angle_at_capture_rad, frame.stamp_s, head_yaw_prior,
                                     followed_id=followed_id)
-        pose_s = time.perf_counter() - t1
+        pose_s = time.thread_time() - t1
         if stretch is not None:
             stretch.stretch(pose_s)
         starts = self.estimator.last_solution.n_starts if fix is not None else 0

@@ -8,9 +8,11 @@ extends: ../../firmware_py/configs/robot.yaml
 rates:
   tick_spin_ms: 2                # real-time runs (make soak): 2 ms of polling per tick, ~10 % of a core
   lock_memory: false             # make soak turns it on (tests run many daemons in one process)
+  loop_cpus: []                  # this 2-core VM is shared: no pinning (robot.yaml pins a 4-core board)
 
 localization:
   intrinsics_file: intrinsics_sim_640x480.yaml   # the simulated camera's own calibration
+  worker_cpus: []
 
 controller:
   kind: los                      # policy | los | gait (python -m sim_harness run --controller overrides)
