@@ -13,7 +13,6 @@ comes from the injected clock, compute time from the injected perf counter (for 
 from __future__ import annotations
 
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -39,8 +38,6 @@ from firmware_py.localization.localizer import Located
 from firmware_py.paths import PathState
 
 __all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord", "body_bend_rad"]
-
-JOINT_HISTORY_TICKS = 50  # the joint commands of the last second: the bend when a frame was exposed
 
 # The one dispatch: each state's handler, a Daemon method below in this order. Each returns the next state (a Go,
 # with its reason) or None to stay; FOLLOW, GOAL, FAULT and SAFE also run on the tick they are entered.
@@ -88,7 +85,6 @@ class Daemon:
         self.overrun = OverrunWatch(cfg.recovery.overrun_fault_after_s)
         self.head, self.pan_history = HeadEstimate(), PanHistory()
         self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
-        self.joints_sent: deque[tuple[float, np.ndarray]] = deque(maxlen=JOINT_HISTORY_TICKS)  # (tick time, command)
         self.pan_meas_rad: float | None = None
         self.fix_rules = FixRules(cfg.localization, self.report)
         self.stop_requested: str | None = None
@@ -178,7 +174,6 @@ class Daemon:
         self._go(t, self._dispatch(t))
         if self.sm.state is not State.SAFE:  # SAFE sent its pose to the drivers itself
             self._go(t, self._actuate(t))
-        self.joints_sent.append((t, self.joint_cmd))
 
     def _dispatch(self, t: float) -> Go | None:
         """The current state's handler (HANDLERS), which returns the next state or None to stay."""
@@ -287,15 +282,7 @@ class Daemon:
         if located.fix is not None:
             self.stats.fixes += 1
             self.new_fix = True
-            self.head.add_fix(located.fix, self._joints_at(located.frame.stamp_s))
-
-    def _joints_at(self, stamp_s: float) -> np.ndarray:
-        """The joint command in effect at stamp_s: the last one a tick before it sent (the bend of the head
-        when a frame was exposed; its result is taken a tick or more later)."""
-        for t_sent, cmd in reversed(self.joints_sent):
-            if t_sent < stamp_s:
-                return cmd
-        return self.joints_sent[0][1] if self.joints_sent else self.joint_cmd
+            self.head.add_fix(located.fix, self.joint_cmd)
 
     def _policy_step(self, t: float) -> Go | None:
         """The path task moved on to the head; GOAL if the target is reached, else the controller's step."""
