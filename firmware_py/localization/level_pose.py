@@ -189,6 +189,8 @@ def _damped_step(r: np.ndarray, j: np.ndarray, lam: np.ndarray) -> np.ndarray:
 
 def _out_of_the_race(it: int, p: np.ndarray, cost: np.ndarray, done: np.ndarray) -> np.ndarray:
     """(S,) starts not worth more steps because of where the best start is."""
+    if p.shape[0] == 1:  # tracking: one start, the best by definition (a tenth of the loop's numpy calls saved)
+        return done
     # a start still far above the best one after two steps will not overtake it (a competing flip
     # minimum is within a few χ² by then), and one that has come next to the best one is in its basin
     best = int(np.argmin(cost))
