@@ -45,8 +45,10 @@ def fix_losses(run: Run) -> list[tuple[float, str]]:
     return sorted(stale + lost)
 
 
-def episodes_of(losses: list[tuple[float, str]], ring_s: float) -> list[LossEpisode]:
-    """Losses grouped: one episode while each falls inside the window of the one before."""
+def episodes_of(losses: list[tuple[float, str]], ring_s: float, lag_s: float = 0.0) -> list[LossEpisode]:
+    """Losses grouped: one episode while each falls inside the window of the one before. `lag_s`: how much older
+    than the report the ring's newest frame may be (the loop takes a frame's result from the localisation
+    worker a tick or more after its exposure: one camera period covers it), so the window opens that early."""
     out: list[LossEpisode] = []
     for t, kind in losses:
         if out and t <= out[-1].window_s[1] + ring_s:
@@ -54,7 +56,7 @@ def episodes_of(losses: list[tuple[float, str]], ring_s: float) -> list[LossEpis
             ep.kinds.append(kind)
             ep.window_s = (ep.window_s[0], t + ring_s / 2)
         else:
-            out.append(LossEpisode(t, [kind], (t - ring_s, t + ring_s / 2)))
+            out.append(LossEpisode(t, [kind], (t - ring_s - lag_s, t + ring_s / 2)))
     return out
 
 
@@ -88,7 +90,8 @@ def _spread(frames: list, n: int) -> list:
 
 def write_contact_sheet(run: Run, out: Path, plt) -> tuple[Path | None, list[dict]]:
     """The PNG (None when no recorded frame is near a loss) and the episodes for the summary."""
-    episodes = episodes_of(fix_losses(run), run.config.logging.camera_ring_s)[:MAX_ROWS]
+    episodes = episodes_of(fix_losses(run), run.config.logging.camera_ring_s,
+                           1.0 / run.config.devices.camera.fps)[:MAX_ROWS]
     if not episodes:
         return None, []
     collect_frames(run, episodes)
