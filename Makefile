@@ -69,8 +69,8 @@ install-service:
 clean:
 	rm -rf build .pytest_cache
 
-bench: install
-	$(PY) -m policies.bench --out build/bench.json
+bench: install  ## BENCH_SCALE=K: the loop on a K× slower computer (the loop's ms targets scale with K)
+	$(PY) -m policies.bench --out $(or $(BENCH_JSON),build/bench.json) $(if $(BENCH_SCALE),--compute-scale $(BENCH_SCALE))
 
 logs: install  ## copy new runs from the robot (ROBOT=user@host[:/dir]) or a local folder into logs/
 	@test -n "$(ROBOT)" || { echo "usage: make logs ROBOT=user@host[:/dir] | ROBOT=/local/dir [LOGS=logs]" >&2; exit 2; }
@@ -91,8 +91,8 @@ calibrate: install
 	$(if $(filter pan-zero,$(CAL_STEPS)),$(PY) -m calibration pan-zero --config $(CONFIG) --write)
 	$(if $(filter servo-trim,$(CAL_STEPS)),$(PY) -m calibration servo-trim --config $(CONFIG) --write)
 
-soak: install  ## 10 minutes at real time: deadline misses, tick jitter, memory growth (build/soak.json)
-	$(PY) -m sim_harness.soak --duration $(or $(SOAK_S),600) --json build/soak.json
+soak: install  ## 10 minutes at real time: deadline misses, tick jitter, memory growth (build/soak.json); SOAK_SCALE=K: a K× slower computer
+	$(PY) -m sim_harness.soak --duration $(or $(SOAK_S),600) --compute-scale $(or $(SOAK_SCALE),1) --json $(or $(SOAK_JSON),build/soak.json)
 
 # Training (docs/training.md). `make train`: the shipped hierarchical policy from scratch, exported, evaluated.
 SWEEP ?= policies/runs/sweep

@@ -24,7 +24,7 @@ from firmware_py.config import ConfigError, load_config
 from firmware_py.controllers.onnx_policy import PolicyLoadError
 from firmware_py.daemon.clock import MonotonicClock
 from firmware_py.daemon.daemon import Daemon
-from firmware_py.daemon.factory import build_controller, build_devices, build_localizer
+from firmware_py.daemon.factory import build_controller, build_devices, build_localisation
 from firmware_py.daemon.links import Devices
 from firmware_py.daemon.session import Session, open_session, start_live, with_logging_overrides
 from firmware_py.daemon.signals import install_stop_handlers
@@ -52,11 +52,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         cfg = with_logging_overrides(load_config(args.config), args.live, args.camera_frames)
         controller = build_controller(cfg)
-        localizer = build_localizer(cfg)
+        clock = MonotonicClock()
+        localizer = build_localisation(cfg, clock.now)
         live = start_live(cfg)
     except _RUN_INPUT_ERRORS as exc:
         return _bad_input(str(exc))
-    clock = MonotonicClock()
     session = open_session(cfg, args.config, getattr(controller, "card", None), run_root=args.run_root, live=live)
     notifier = Notifier.from_env()
     try:
@@ -94,6 +94,7 @@ def _finish_run(daemon: Daemon, session: Session, notifier: Notifier, devices: D
         session.finish(summary)
     finally:
         devices.close_all()
+        daemon.loc.close()  # the localisation worker's thread stopped before its detector is freed
 
 
 def cmd_check(args: argparse.Namespace) -> int:

@@ -73,6 +73,8 @@ class HarnessCfg:
     seed: int = _f(0, 2**31 - 1)
     faults: str = _f(default="")
     perturb: str = _f(default="")  # perturbation knobs KEY=VALUE,... (sim_harness/perturb.py); "" = nominal
+    # every stage's compute stretched to K× (firmware_py/compute_scale.py): a slower robot computer
+    compute_scale: float = _f(1.0, 50.0, default=1.0)
     maestro_board: MaestroBoardCfg | None = None  # None: the factory settings (992..2000 µs, off on error)
 
 

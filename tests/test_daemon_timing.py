@@ -81,6 +81,43 @@ def test_pan_history_interpolates_at_the_exposure_time():
     assert h.at(0.0) == pytest.approx(0.4)  # older than the span kept: the oldest kept (t = 0.08)
 
 
+class TurningPan:
+    """A pan that turns at 0.5 rad/s on the clock."""
+
+    def __init__(self, clock):
+        self.clock = clock
+
+    def centre(self):
+        return 0.0
+
+    def sweep(self, elapsed_s, sweep_rad_s):
+        return 0.5 * self.clock.now()  # the pan turns at 0.5 rad/s
+
+    def command(self, *a):
+        return 0.0
+
+class SpyLocalizer:
+    """Records the pan angle each frame is localised with."""
+
+    def __init__(self, clock):
+        self.pans = []
+        self.pan = TurningPan(clock)
+
+    def start(self):
+        pass
+
+    def exchange(self, frame, pan_rad):
+        if frame is not None:
+            self.pans.append((frame.stamp_s, pan_rad))
+
+    def last_detection_ids(self):
+        return []
+
+    def close(self):
+        pass
+
+
+
 def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
     """A frame arriving 40 ms after its exposure while the pan turns: the pose uses where the pan was."""
     cfg = scene_config(tmp_path)
@@ -92,33 +129,7 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
             f = super().read_latest(timeout_s)
             return None if f is None else type(f)(image=f.image, stamp_s=f.stamp_s - 0.04, frame_id=f.frame_id)
 
-    class TurningPan:
-        def centre(self):
-            return 0.0
-
-        def sweep(self, elapsed_s, sweep_rad_s):
-            return 0.5 * clock.now()  # the pan turns at 0.5 rad/s
-
-        def command(self, *a):
-            return 0.0
-
-    class SpyLocalizer:
-        last_detections = ()  # the Localizer's attribute the daemon hands to the recorder
-
-        def __init__(self):
-            self.pans = []
-            self.pan = TurningPan()
-
-        def update(self, frame, pan_rad, head_yaw_prior=None):
-            self.pans.append((frame.stamp_s, pan_rad))
-
-        def last_detection_ids(self):
-            return []
-
-        def close(self):
-            pass
-
-    loc = SpyLocalizer()
+    loc = SpyLocalizer(clock)
     d = Daemon(cfg, Devices(LateCamera(cfg, pan, clock.now), pan, joints), PlainGait(0.0), loc, clock,
                MemoryRecorder(), structlog.get_logger("test"))
     d.open()
