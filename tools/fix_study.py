@@ -1,0 +1,257 @@
+"""The fix and prediction figures of harness runs (docs/localization.md, "Keeping the boards"): the unchanged
+daemon in the harness, watched tick by tick against the harness's truth.
+
+    .venv/bin/python tools/fix_study.py circle8 --controller los --out build/study/circle8_los.json
+    .venv/bin/python tools/fix_study.py hard --controller policy          # the evaluation suite's hard starts
+    .venv/bin/python tools/fix_study.py gaps --controller los             # 2 s blackouts, ages up to 2 s
+    .venv/bin/python tools/fix_study.py freeze --controller los           # camera freezes, the pan on the board
+    .venv/bin/python tools/fix_study.py soak --controller los             # 10 minutes at real time
+
+Figures of each run (the harness's truth; a "fix" is a pose the daemon accepted):
+- fix_fresh_frac: the fraction of FOLLOW time with a fix no older than localization.fix_slow_after_s;
+- stops, stops_with_board_in_reach, stops_per_100m: FOLLOW → ACQUIRE (no fix for fix_stop_after_s), and how
+  many came while a board was within the pan's reach of the true head (PanAim's rule), per 100 m driven;
+- fixes, fixes_off_10cm / 20cm, fix_err_p50/p95/max_m: the accepted fixes against the true head at the frame's
+  exposure; refused (held back by the gate) when the daemon reports them;
+- predict_err: the daemon's head estimate against the truth on ticks without a new fix, by the age of the
+  last fix (0.25, 0.5, 1, 2 s ± one tick): position median / p95 (m), yaw median / p95 (rad), samples;
+- freeze runs: for each blackout, how long the followed board stayed in the true camera's view, and how long
+  any board did.
+Not run by the tests (minutes per run); its figures are in docs/localization.md.
+"""
+from __future__ import annotations
+
+import argparse
+import bisect
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from firmware_py.angles import wrap_angle
+from firmware_py.config import load_config, with_changes
+from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
+
+AGES_S = (0.25, 0.5, 1.0, 2.0)
+AGE_BIN_S = 0.021  # ± one tick (and a little) around each age
+CIRCLE = {"path": "circle:r=2", "start": [-0.25, 2.0, 3.1416]}
+LAP_S = 55.0  # one lap of the r = 2 circle at ~0.23 m/s, 8 laps: the issue's 440 s
+
+
+def estimate(daemon, t: float):
+    """(xy, yaw, age of the last fix) the daemon holds at t; xy None before the first fix."""
+    head = daemon.head
+    pose = head.pose_at(t)
+    if pose is None:
+        return None, None, math.inf
+    return np.array([pose.x_m, pose.y_m]), pose.yaw_rad, head.age_s(t)
+
+
+def refused_count(daemon) -> int | None:
+    stats = getattr(daemon.loc.estimator, "gate_stats", None)
+    return None if stats is None else stats.held_back
+
+
+class Watch:
+    """Per tick: truth, estimate, fix age; per fix: its error; boards in reach and in the true view."""
+
+    def __init__(self, harness: Harness):
+        d = harness.daemon
+        self.pan = d.loc.pan
+        self.slow_s = harness.cfg.localization.fix_slow_after_s
+        k = d.loc.intrinsics
+        self.half_fov = math.atan2(k.width / 2.0, k.fx)
+        markers = list(self.pan.marker_map.markers.values())
+        self.markers = markers
+        self.centres = np.array([self.pan.board_centre(m) for m in markers])
+        self.beta = np.array([m.beta_rad for m in markers])
+        self.ids = [m.id for m in markers]
+        self.rows: list[tuple] = []  # t, x, y, yaw, est x, est y, est yaw, age, state, reach, in_view, followed_in_view
+        self.truth_t: list[float] = []
+        self.truth_pose: list[tuple[float, float, float]] = []
+        self.fix_err: list[tuple[float, float, int]] = []  # (t, |error| m, tags used)
+
+    def in_view(self, xy, cam_yaw: float) -> np.ndarray:
+        """[M] bool: the board's centre within the true camera's view, facing it, within 5 m."""
+        delta = self.centres - xy
+        rng = np.hypot(delta[:, 0], delta[:, 1])
+        bearing = np.arctan2(delta[:, 1], delta[:, 0])
+        rel = np.abs(np.vectorize(wrap_angle)(bearing - cam_yaw))
+        facing = np.abs(np.vectorize(wrap_angle)(bearing - self.beta)) < math.radians(75.0)
+        return (rel <= self.half_fov - 0.12 / np.maximum(rng, 0.1)) & facing & (rng <= self.pan.max_range_m)
+
+    def reachable(self, xy, yaw: float) -> bool:
+        return any(self.pan._feasible(m, xy, yaw) for m in self.markers)  # noqa: SLF001 - PanAim's own rule
+
+    def truth_at(self, t: float):
+        i = bisect.bisect_left(self.truth_t, t - 1e-9)
+        i = min(max(i, 0), len(self.truth_t) - 1)
+        return self.truth_pose[i]
+
+    def __call__(self, h: Harness) -> None:
+        tr, d = h.truth, h.daemon
+        t, (x, y), yaw, pan = tr.t_s[-2], tr.xy[-2], tr.yaw[-2], tr.pan_rad[-2]
+        self.truth_t.append(t)
+        self.truth_pose.append((x, y, yaw))
+        xy = np.array([x, y])
+        est, est_yaw, age = estimate(d, t)
+        view = self.in_view(xy, yaw + pan)
+        followed = d.loc.pan.followed_id
+        fv = bool(followed is not None and view[self.ids.index(followed)]) if followed in self.ids else False
+        self.rows.append((t, x, y, yaw, *(est if est is not None else (np.nan, np.nan)),
+                          np.nan if est_yaw is None else est_yaw, age, d.sm.state.value,
+                          self.reachable(xy, yaw), bool(view.any()), fv))
+        if d.new_fix and d.fix is not None:
+            tx, ty, _ = self.truth_at(d.fix.stamp_s)
+            self.fix_err.append((t, math.hypot(d.fix.x_m - tx, d.fix.y_m - ty), len(d.fix.marker_ids)))
+
+
+def pct(values, q):
+    return None if len(values) == 0 else float(np.percentile(values, q))
+
+
+def predict_figures(rows) -> dict:
+    out = {}
+    age = np.array([r[7] for r in rows])
+    pos = np.array([math.hypot(r[1] - r[4], r[2] - r[5]) for r in rows])
+    yaw = np.array([abs(wrap_angle(r[3] - r[6])) if not math.isnan(r[6]) else np.nan for r in rows])
+    for a in AGES_S:
+        sel = (np.abs(age - a) <= AGE_BIN_S) & np.isfinite(pos)
+        out[f"{a:g}s"] = {"n": int(sel.sum()), "pos_p50_m": pct(pos[sel], 50), "pos_p95_m": pct(pos[sel], 95),
+                          "yaw_p50_rad": pct(yaw[sel], 50), "yaw_p95_rad": pct(yaw[sel], 95)}
+    between = (age > 0.0) & (age <= 2.0) & np.isfinite(yaw)
+    out["between_fixes"] = {"n": int(between.sum()), "yaw_mean_rad": float(np.mean(yaw[between])) if between.any() else None,
+                            "yaw_p95_rad": pct(yaw[between], 95), "pos_mean_m": float(np.mean(pos[between]))
+                            if between.any() else None}
+    return out
+
+
+def stop_figures(daemon, rows) -> dict:
+    t = np.array([r[0] for r in rows])
+    stops = [tr for tr in daemon.sm.history if tr.old.value == "follow" and tr.new.value == "acquire"]
+    in_reach = 0
+    for s in stops:
+        i = min(int(np.searchsorted(t, s.t_s)), len(rows) - 1)
+        in_reach += bool(rows[i][9])
+    xy = np.array([(r[1], r[2]) for r in rows])[::50]
+    dist = float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
+    return {"distance_m": dist, "stops": len(stops), "stops_with_board_in_reach": in_reach,
+            "stops_per_100m": 100.0 * len(stops) / dist if dist > 0 else None,
+            "stop_times_s": [round(s.t_s, 2) for s in stops]}
+
+
+def fix_figures(watch: Watch, daemon) -> dict:
+    err = np.array([e for _, e, _ in watch.fix_err])
+    off = [(round(t, 2), round(e, 3), n) for t, e, n in watch.fix_err if e > 0.10]
+    return {"fixes": len(err), "fixes_off_10cm": int((err > 0.10).sum()), "fixes_off_20cm": int((err > 0.20).sum()),
+            "fix_err_p50_m": pct(err, 50), "fix_err_p95_m": pct(err, 95),
+            "fix_err_max_m": float(err.max()) if len(err) else None, "off_10cm": off[:40],
+            "held_back": refused_count(daemon)}
+
+
+def freeze_figures(rows, windows) -> list[dict]:
+    t = np.array([r[0] for r in rows])
+    out = []
+    for t0, t1 in windows:
+        sel = (t >= t0) & (t < t1)
+        ts, followed, anyv = t[sel], [r[12] for r in np.array(rows, dtype=object)[sel]], \
+            [r[11] for r in np.array(rows, dtype=object)[sel]]
+        lost_f = next((ts[i] - t0 for i, v in enumerate(followed) if not v), t1 - t0)
+        lost_a = next((ts[i] - t0 for i, v in enumerate(anyv) if not v), t1 - t0)
+        out.append({"t_s": t0, "followed_in_view_s": round(float(lost_f), 3), "any_in_view_s": round(float(lost_a), 3)})
+    return out
+
+
+def run_one(cfg, realtime: bool = False, windows=()) -> dict:
+    h = Harness(cfg, DEFAULT_CONFIG, None, False, sys.stderr, realtime=realtime)
+    watch = Watch(h)
+    run = h.run(on_tick=watch)
+    fresh = [r for r in watch.rows if r[8] == "follow"]
+    s = run.summary
+    out = {"path": cfg.task.path, "start": list(cfg.harness.start), "controller": cfg.controller.kind,
+           "duration_s": s["duration_s"], "final_state": s["final_state"], "converged": s["converged"],
+           "cross_track_mean_m": s["cross_track_mean_m"], "cross_track_p95_m": s["cross_track_p95_m"],
+           "localization_error_mean_m": s["localization_error_mean_m"],
+           "marker_visible_frac": s["marker_visible_frac"], "reached_target": s.get("reached_target"),
+           "time_to_target_s": s.get("time_to_target_s"), "wall_s": run.wall_s,
+           "fix_fresh_frac": float(np.mean([r[7] <= watch.slow_s for r in fresh])) if fresh else None,
+           **stop_figures(run.daemon, watch.rows), **fix_figures(watch, run.daemon),
+           "predict_err": predict_figures(watch.rows)}
+    if windows:
+        out["freezes"] = freeze_figures(watch.rows, windows)
+    return out
+
+
+def base_config(args, **overrides):
+    cfg = with_overrides(load_config(DEFAULT_CONFIG), controller=args.controller, perturb=args.perturb or None,
+                         **overrides)
+    changes = dict(kv.split("=", 1) for kv in args.set)
+    changes = {k: yaml_value(v) for k, v in changes.items()}
+    if args.gyro_hz is not None:
+        changes["devices.camera.gyro_hz"] = args.gyro_hz
+    return with_changes(cfg, changes, "fix_study --set") if changes else cfg
+
+
+def yaml_value(text: str):
+    import yaml  # noqa: PLC0415 - only for --set
+
+    return yaml.safe_load(text)
+
+
+def blackout_spec(kind: str, t0: float, every_s: float, length_s: float, n: int) -> tuple[str, list]:
+    windows = [(t0 + i * every_s, t0 + i * every_s + length_s) for i in range(n)]
+    return ";".join(f"{kind}:t={a:g}-{b:g}" for a, b in windows), windows
+
+
+def run_set(args) -> list[dict]:
+    if args.runset == "circle8":
+        return [run_one(base_config(args, **CIRCLE, duration=8 * LAP_S, target_distance=1e5))]
+    if args.runset == "sim":
+        return [run_one(base_config(args, **CIRCLE, duration=70, target_distance=12.2))]
+    if args.runset == "soak":
+        return [run_one(base_config(args, **CIRCLE, duration=600, target_distance=1e5), realtime=True)]
+    if args.runset == "hard":
+        return [run_one(base_config(args, path=c.path, start=list(c.start), duration=80.0,
+                                    target_distance=c.target_distance_m)) for c in hard_cases()]
+    if args.runset == "gaps":  # every marker hidden for 2 s every 12 s; the stop rule moved past 2 s to see 2 s
+        spec, _ = blackout_spec("marker_occlusion", 12.0, 12.0, 2.05, 9)
+        cfg = base_config(args, **CIRCLE, duration=120.0, target_distance=1e5, faults=spec)
+        return [run_one(with_changes(cfg, {"localization.fix_stop_after_s": 2.5}, "fix_study gaps"))]
+    if args.runset == "freeze":  # the camera frozen for 6 s every 20 s; the stop rule moved to 8 s
+        spec, windows = blackout_spec("camera_freeze", 12.0, 20.0, 6.0, 5)
+        cfg = base_config(args, **CIRCLE, duration=112.0, target_distance=1e5, faults=spec)
+        cfg = with_changes(cfg, {"localization.fix_stop_after_s": 8.0}, "fix_study freeze")
+        return [run_one(cfg, windows=windows)]
+    raise SystemExit(f"fix_study: unknown run set {args.runset!r}")
+
+
+def hard_cases():
+    from policies.evaluate import make_suite  # noqa: PLC0415 - the suite's cases (policies sits above)
+
+    return [c for c in make_suite(load_config(DEFAULT_CONFIG)) if c.group == "hard"]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runset", choices=["circle8", "sim", "soak", "hard", "gaps", "freeze"])
+    p.add_argument("--controller", choices=["los", "policy"], default="los")
+    p.add_argument("--perturb", default="", help="sim_harness run --perturb")
+    p.add_argument("--gyro-hz", type=int, choices=[0, 200, 400], help="devices.camera.gyro_hz")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a config change")
+    p.add_argument("--out", help="JSON file (default: stdout)")
+    args = p.parse_args(argv)
+    rows = run_set(args)
+    text = json.dumps(rows, indent=1)
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as fh:
+            fh.write(text)
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
