@@ -77,6 +77,9 @@ class LocalizationCfg:
     fix_slow_after_s: float = _f(0.0, 60.0)  # no fix for this long: slow the gait
     fix_stop_after_s: float = _f(0.0, 120.0)  # no fix for this long: stop safely
     slow_amplitude_scale: float = _f(0.0, 1.0)
+    # the camera's gyro in the head estimate (firmware_py/daemon/head_track.py): kalman | complementary | off
+    # (ignored); a camera without an IMU gives no samples and the yaw comes from the gait model either way
+    gyro_filter: str = _f(choices=("kalman", "complementary", "off"), default="kalman")
     estimator: EstimatorTuning = field(default_factory=EstimatorTuning)  # the pose solver's and pan aim's tuning
 
 

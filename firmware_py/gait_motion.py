@@ -146,13 +146,9 @@ def step(fit: GaitMotionFit, body: BodyMotion, dt_s, amp_rad, freq_hz, offset_ra
     return BodyMotion(np.asarray(heading, dtype=float), point, off)
 
 
-def sigma_at(fit: GaitMotionFit, age_s, fix_xy_sigma_m=0.0, fix_yaw_sigma_rad=0.0,
-             yaw_rate_sigma_rad_s: float | None = None):
-    """(σ_xy m, σ_yaw rad) of the prediction age_s after its anchor; `yaw_rate_sigma_rad_s`: the gyro's
-    (then the heading error's share of the position error follows it instead of the turn model's)."""
+def sigma_at(fit: GaitMotionFit, age_s, fix_xy_sigma_m=0.0, fix_yaw_sigma_rad=0.0):
+    """(σ_xy m, σ_yaw rad) of the prediction age_s after its anchor (the fix's own σ and the model's growth)."""
     h = np.maximum(np.asarray(age_s, dtype=float), 0.0)
-    yaw_rate = fit.sigma_yaw_rate_rad_s if yaw_rate_sigma_rad_s is None else yaw_rate_sigma_rad_s
-    curve = fit.sigma_pos_curve_m_s2 * (yaw_rate / fit.sigma_yaw_rate_rad_s)
-    sxy = np.sqrt(np.square(fix_xy_sigma_m) + (fit.sigma_pos_rate_m_s * h) ** 2 + (curve * h * h) ** 2)
-    syaw = np.sqrt(np.square(fix_yaw_sigma_rad) + (yaw_rate * h) ** 2)
+    sxy = np.sqrt(np.square(fix_xy_sigma_m) + (fit.sigma_pos_rate_m_s * h) ** 2 + (fit.sigma_pos_curve_m_s2 * h * h) ** 2)
+    syaw = np.sqrt(np.square(fix_yaw_sigma_rad) + (fit.sigma_yaw_rate_rad_s * h) ** 2)
     return sxy, syaw

@@ -1,38 +1,18 @@
 """The modelled head-pose estimate (sim_harness/sensing.py): latency, frame rate, noise, and the daemon's own
-carry-forward (firmware_py.daemon.head_track), batched for N snakes with per-snake knobs and resets."""
+carry-forward (firmware_py.daemon.head_track.HeadEstimator on firmware_py.gait_motion), batched for N snakes
+with per-snake knobs and resets."""
+import math
+
 import numpy as np
 import pytest
 
-from firmware_py.daemon.head_track import HeadTrack, track_predict, track_velocity
+from firmware_py import gait_motion as gm
+from firmware_py.daemon.head_track import GaitInput, HeadEstimator
+from firmware_py.localization.estimator import HeadPose
 from sim_harness.perturb import POSE_NOISE_YAW_LEVER_M
-from sim_harness.sensing import SensedHeadPose
+from sim_harness.sensing import GaitTicks, SensedHeadPose
 
 TICK_S = 0.02
-
-
-def test_vector_carry_forward_agrees_with_the_daemons_head_track():
-    """One formula: HeadTrack (scalar, the daemon's) and track_velocity/track_predict on N tracks at once."""
-    rng = np.random.default_rng(0)
-    n, steps = 6, 80
-    tracks = [HeadTrack() for _ in range(n)]
-    xy, stamp, vel = np.zeros((n, 2)), np.zeros(n), np.zeros((n, 2))
-    for tr in tracks:
-        tr.update(0.0, 0.0, 0.0)
-    t = np.zeros(n)
-    for _ in range(steps):
-        # irregular fix intervals, some longer than the 0.5 s gap and some zero (a repeated stamp)
-        t = t + rng.choice([0.0, 0.033, 0.1, 0.2, 0.7], size=n)
-        new_xy = xy + rng.normal(0, 0.05, (n, 2))
-        for i, tr in enumerate(tracks):
-            tr.update(new_xy[i, 0], new_xy[i, 1], t[i])
-        vel = track_velocity(new_xy, t, xy, stamp, vel, 0.5, 0.5)
-        xy, stamp = new_xy, t.copy()
-        for age in (-0.01, 0.0, 0.05, 0.25, 0.3):
-            batch = track_predict(xy, stamp, vel, t + age, 0.25)
-            for i, tr in enumerate(tracks):
-                assert np.array_equal(tr.predict(t[i] + age), batch[i])
-        for i, tr in enumerate(tracks):
-            assert np.array_equal(tr.velocity, vel[i])
 
 
 def _line(t_s, v_m_s=0.27):
@@ -96,17 +76,32 @@ def test_noise_sigma_is_pose_noise_on_xy_and_scaled_on_yaw():
     assert abs(np.corrcoef(err[:, 0], err[:, 1])[0, 1]) < 0.05
 
 
-def _reference(latency_s, fps, phase_s, seconds, truth, bend=None):
-    """One snake, event by event, with the daemon's HeadTrack: the camera twin's capture schedule, frames
-    delivered at the first tick at least the latency after exposure, newest first."""
-    track = HeadTrack()
-    p0 = truth(0.0)
-    track.update(p0[0], p0[1], 0.0)
-    yaw_mean = p0[2] - (0.0 if bend is None else bend(0.0))
-    fix_yaw = p0[2]
+def _gait(t):
+    """A controller-like command: the gait's phase and amplitude (ramped in over 2 s), an offset that moves."""
+    return GaitInput(2 * math.pi * 0.5 * t, 0.3 * min(1.0, t / 2.0), 0.5, 0.3 * math.sin(0.7 * t))
+
+
+def _gait_ticks(t, n):
+    g = _gait(t)
+    return GaitTicks(*(np.full(n, v) for v in (g.phase_rad, g.amp_rad, g.freq_hz, g.offset_rad)))
+
+
+def _fix(pose, stamp_s):
+    return HeadPose(float(pose[0]), float(pose[1]), float(pose[2]), 0, float(stamp_s))
+
+
+def _reference(latency_s, fps, phase_s, seconds, truth):
+    """One snake, event by event, with the daemon's HeadEstimator and its tick order (advance, a fix if one
+    arrived, the tick's command): the camera twin's capture schedule, frames delivered at the first tick at
+    least the latency after exposure, newest first."""
+    est = HeadEstimator()
+    est.advance(0.0, 0.0)
+    est.add_fix(_fix(truth(0.0), 0.0))
+    est.command(0.0, _gait(0.0))
     next_s, period, flight, out = phase_s, 1.0 / fps, [], []
     for k in range(1, round(seconds / TICK_S) + 1):
         t = k * TICK_S
+        est.advance(t, 0.0)
         if t + 1e-9 >= next_s:
             next_s += period
             if next_s <= t:
@@ -116,11 +111,10 @@ def _reference(latency_s, fps, phase_s, seconds, truth, bend=None):
         if arrived:
             stamp, pose = arrived[-1]
             flight = [f for f in flight if f[0] > stamp]
-            track.update(pose[0], pose[1], stamp)
-            fix_yaw = pose[2]
-            yaw_mean = pose[2] - (0.0 if bend is None else bend(t))
-        xy = track.predict(t)
-        out.append([xy[0], xy[1], fix_yaw if bend is None else yaw_mean + bend(t)])
+            est.add_fix(_fix(pose, stamp))
+        p = est.pose_at(t)
+        out.append([p.x_m, p.y_m, p.yaw_rad])
+        est.command(t, _gait(t))
     return np.array(out)
 
 
@@ -128,30 +122,51 @@ def _curvy(t):
     return np.array([0.27 * t, 0.3 * np.sin(2.0 * t), 0.6 * np.cos(2.0 * t)])
 
 
-def _bend(t):
-    return 0.2 * np.sin(np.pi * t)
+def _run_batch(truth, latency, fps, seconds, seed=4):
+    n = len(fps)
+    s = SensedHeadPose(n, TICK_S, np.random.default_rng(seed))
+    s.reset(np.arange(n), truth(0.0), {"camera_latency_s": latency, "camera_fps": fps})
+    phase = s.next_exposure_s.copy()
+    got = [s.step(np.tile(truth(k * TICK_S), (n, 1)), _gait_ticks((k - 1) * TICK_S, n))
+           for k in range(1, int(seconds / TICK_S) + 1)]
+    return np.array(got), phase
 
 
-@pytest.mark.parametrize("with_bend", [False, True])
-def test_batched_estimate_matches_the_daemons_carry_forward(with_bend):
+def test_batched_estimate_matches_the_daemons_head_estimator():
+    """One model: N snakes at once (sensing.py) give what the daemon's HeadEstimator gives, late fixes anchored
+    at their stamps and carried through the commands held since."""
     latency = np.array([0.0, 0.03, 0.07, 0.12, 0.12])
     fps = np.array([30.0, 10.0, 17.0, 30.0, 12.0])
-    n, seconds = len(fps), 6.0
-    s = SensedHeadPose(n, TICK_S, np.random.default_rng(4))
-    s.reset(np.arange(n), _curvy(0.0), {"camera_latency_s": latency, "camera_fps": fps},
-            bend_rad=_bend(0.0) if with_bend else None)
-    phase = s.next_exposure_s.copy()
-    got = []
-    for k in range(1, int(seconds / TICK_S) + 1):
-        t = k * TICK_S
-        got.append(s.step(np.tile(_curvy(t), (n, 1)), np.full(n, _bend(t)) if with_bend else None))
-    got = np.array(got)
-    for i in range(n):
-        ref = _reference(latency[i], fps[i], phase[i], seconds, _curvy, _bend if with_bend else None)
-        assert np.allclose(got[:, i], ref, atol=1e-12), f"snake {i}"
-    # the carry-forward helps: closer to the truth than the last fix held as it is
-    truth = np.array([_curvy(k * TICK_S) for k in range(1, int(seconds / TICK_S) + 1)])
-    assert np.abs(got[:, 3, :2] - truth[:, :2]).mean() < 0.03
+    got, phase = _run_batch(_curvy, latency, fps, 6.0)
+    for i in range(len(fps)):
+        ref = _reference(latency[i], fps[i], phase[i], 6.0, _curvy)
+        np.testing.assert_allclose(got[:, i, :2], ref[:, :2], atol=1e-9, err_msg=f"snake {i}")
+        assert np.all(np.abs(np.angle(np.exp(1j * (got[:, i, 2] - ref[:, 2])))) < 1e-9), f"snake {i}"
+
+
+def _model_truth():
+    """A head that moves exactly as the gait model says under _gait: the carry-forward has nothing to miss."""
+    fit = gm.FIT
+    body = gm.anchor(fit, (0.0, 0.0), 0.3, 0.0, 0.0, 0.0)
+    poses = {0: (0.0, 0.0, 0.3)}
+    for k in range(1, 400):
+        g = _gait((k - 1) * TICK_S)
+        body = gm.step(fit, body, TICK_S, g.amp_rad, g.freq_hz, g.offset_rad)
+        now = g.later(TICK_S)
+        xy, yaw = gm.head_pose(fit, body, now.phase_rad, now.amp_rad)
+        poses[k] = (float(xy[0]), float(xy[1]), float(yaw))
+    return lambda t: np.array(poses[round(t / TICK_S)])
+
+
+def test_between_late_fixes_the_estimate_follows_a_head_that_moves_as_the_model_says():
+    """Never the last fix held or jumped back to: with latency and a slow camera the estimate is the truth on
+    every tick, when the truth moves as the model does (the model's own error is measured in docs)."""
+    truth = _model_truth()
+    got, _ = _run_batch(truth, np.array([0.12, 0.05]), np.array([10.0, 12.0]), 7.0)
+    want = np.array([truth(k * TICK_S) for k in range(1, len(got) + 1)])
+    np.testing.assert_allclose(got[:, :, :2], np.stack([want[:, :2]] * 2, axis=1), atol=1e-9)
+    assert np.hypot(*np.diff(want[:, :2], axis=0).T).sum() > 1.5  # it did drive, and turn
+    assert np.ptp(want[:, 2]) > 1.0
 
 
 def test_resetting_one_snake_leaves_the_others_alone():

@@ -83,7 +83,7 @@ class Watch:
         return (rel <= self.half_fov - 0.12 / np.maximum(rng, 0.1)) & facing & (rng <= self.pan.max_range_m)
 
     def reachable(self, xy, yaw: float) -> bool:
-        return any(self.pan._feasible(m, xy, yaw) for m in self.markers)  # noqa: SLF001 - PanAim's own rule
+        return any(self.pan._feasible(m, xy, yaw) for m in self.markers)
 
     def truth_at(self, t: float):
         i = bisect.bisect_left(self.truth_t, t - 1e-9)

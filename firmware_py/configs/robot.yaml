@@ -29,6 +29,7 @@ localization:
   fix_slow_after_s: 0.5          # no marker fix for this long: gait amplitude scaled down
   fix_stop_after_s: 2.0          # no fix for this long: stop safely rather than steer blind
   slow_amplitude_scale: 0.5
+  gyro_filter: kalman            # the camera's gyro in the head estimate between fixes: kalman | complementary | off
   estimator:                     # the pose solver's and pan aim's tuning (firmware_py/localization/estimator.py)
     switch_margin_deg: 15.0      # keep the current marker while the pan reaches it with this to spare
     min_decision_margin: 0.0     # AprilTag decision margin below which a detection is ignored

@@ -23,7 +23,7 @@ from firmware_py.controllers.base import Controller, ControllerFault
 from firmware_py.daemon.fault_report import FaultReport
 from firmware_py.daemon.fix_rules import FixAge, FixRules
 from firmware_py.daemon.follow import PathFollower
-from firmware_py.daemon.head_track import HeadEstimate, PanHistory, body_bend_rad
+from firmware_py.daemon.head_track import STILL, GaitInput, HeadEstimator, HeadPrediction, PanHistory
 from firmware_py.daemon.links import Devices, supervise
 from firmware_py.daemon.seams import Clock, EventLog, Localizer, Notifier, TelemetrySink
 from firmware_py.daemon.stages import Stage
@@ -35,7 +35,7 @@ from firmware_py.devices.base import DeviceError
 from firmware_py.localization.estimator import HeadPose
 from firmware_py.paths import PathState
 
-__all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord", "body_bend_rad"]
+__all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord"]
 
 # The one dispatch: each state's handler, a Daemon method below in this order. Each returns the next state (a Go,
 # with its reason) or None to stay; FOLLOW, GOAL, FAULT and SAFE also run on the tick they are entered.
@@ -76,7 +76,9 @@ class Daemon:
         self.report = FaultReport(recorder, log, lambda: (self.tick_index, self.sm.state.value))
         self.links = supervise(cfg, devices, self.report)
         self.overrun = OverrunWatch(cfg.recovery.overrun_fault_after_s)
-        self.head, self.pan_history = HeadEstimate(), PanHistory()
+        self.head, self.pan_history = HeadEstimator(yaw_filter=cfg.localization.gyro_filter), PanHistory()
+        self.use_gyro = cfg.localization.gyro_filter != "off"
+        self.gait_cmd: GaitInput = STILL  # what the gait commands on this tick (the head estimator's input)
         self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
         self.pan_meas_rad: float | None = None
         self.fix_rules = FixRules(cfg.localization, self.report)
@@ -149,7 +151,9 @@ class Daemon:
             self._go(t, Go.to_safe(self.stop_requested, 0))
             return
         self._sense(t)
+        self.gait_cmd = STILL  # joints straight, unless FOLLOW's gait says otherwise
         self._go(t, self._dispatch(t))
+        self.head.command(t, self.gait_cmd)
         if self.sm.state is not State.SAFE:  # SAFE sent its pose to the drivers itself
             self._go(t, self._actuate(t))
 
@@ -201,7 +205,9 @@ class Daemon:
             if reached is not None:
                 return reached
         self.stage = Stage.GAIT
-        self.joint_cmd = self.follower.joint_command(t, self.fix_rules.amplitude_scale(age_s))
+        scale = self.fix_rules.amplitude_scale(age_s)
+        self.joint_cmd = self.follower.joint_command(t, scale)
+        self.gait_cmd = self.follower.gait_input(t, scale)
         self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
         return None
 
@@ -240,6 +246,7 @@ class Daemon:
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
         self.stage = Stage.PAN_READ
         self.pan_meas_rad = self.pan_history.add_reading(t, self.links.pan.read_angle(t), self.pan_cmd_rad)
+        self.head.advance(t, self.pan_meas_rad, self.dev.camera.read_gyro() if self.use_gyro else ())
         self.frame_id = frame.frame_id if frame is not None else None
         if frame is None:
             return
@@ -251,7 +258,7 @@ class Daemon:
         if fix is not None:
             self.stats.fixes += 1
             self.new_fix = True
-            self.head.add_fix(fix, self.joint_cmd)
+            self.head.add_fix(fix)
 
     def _policy_step(self, t: float) -> Go | None:
         """The path task moved on to the head; GOAL if the target is reached, else the controller's step."""
@@ -261,7 +268,7 @@ class Daemon:
         ps = self.follower.advance(here)
         if self.follower.goal_reached(here):
             return Go(State.GOAL, f"target reached (d_e = {ps.d_e_m:.3f} m)", exit_code=0)
-        head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
+        head_yaw = self.head.pose_at(t).yaw_rad  # the estimate, carried since the fix
         self.stage = Stage.CONTROLLER
         self.follower.act(t, self.controller, head_yaw, self.joint_cmd)
         return None
@@ -269,9 +276,10 @@ class Daemon:
     def _point_pan_at_marker(self, t: float) -> None:
         """The pan's owner decides, from the head estimate now and what the camera last saw."""
         self.stage = Stage.PAN_AIM
-        if self.fix is not None:
-            self.pan_cmd_rad = self.loc.pan.command(t, self.head.yaw_rad(self.joint_cmd), self.head_xy(t),
-                                                    self.loc.last_detection_ids(), self.fix.marker_ids)
+        pose = self.head.pose_at(t)
+        if pose is not None:
+            self.pan_cmd_rad = self.loc.pan.command(t, pose.yaw_rad, pose.xy, self.loc.last_detection_ids(),
+                                                    self.fix.marker_ids)
 
     def _actuate(self, t: float) -> Go | None:
         """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal;
@@ -341,7 +349,12 @@ class Daemon:
 
     def head_xy(self, t: float) -> np.ndarray | None:
         """The daemon's best estimate of the head position at time t (None before the first fix)."""
-        return self.head.xy(t)
+        pose = self.head.pose_at(t)
+        return None if pose is None else pose.xy
+
+    def head_pose(self, t: float) -> HeadPrediction | None:
+        """The daemon's best estimate of the head at time t, its age and σ (None before the first fix)."""
+        return self.head.pose_at(t)
 
     def _on_transition(self, tr: Transition) -> None:
         self.rec.event({"t_s": tr.t_s, "tick": self.tick_index, "event": "state_transition",

@@ -6,6 +6,7 @@ import numpy as np
 
 from firmware_py.config import Config
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
+from firmware_py.daemon.head_track import STILL, GaitInput
 from firmware_py.gait import start_ramp
 from firmware_py.observation import build_observation, tangent_ahead
 from firmware_py.paths import PathState, PathTracker, parse_path
@@ -56,3 +57,12 @@ class PathFollower:
         """The gait's joint angles for this instant, ramped in after a start."""
         ramp = start_ramp(self.gait, t_s - self.t0_s)
         return self.output.joint_command(self.gait, t_s - self.t0_s, amplitude_scale * ramp)
+
+    def gait_input(self, t_s: float, amplitude_scale: float) -> GaitInput:
+        """What `joint_command` commands at t_s, for the head estimator: the gait's phase, amplitude (ramp and
+        slow-down in), frequency and offset; STILL for a controller that sends joint angles (no gait to model)."""
+        if self.output.gait_offset_rad is None:
+            return STILL
+        g, dt = self.gait, t_s - self.t0_s
+        offset = float(np.clip(self.output.gait_offset_rad, -g.offset_limit_rad, g.offset_limit_rad))
+        return GaitInput(g.omega_rad_s * dt, g.amplitude_rad * amplitude_scale * start_ramp(g, dt), g.frequency_hz, offset)

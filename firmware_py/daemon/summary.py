@@ -2,7 +2,7 @@
 stable) and each tick's /tick message."""
 from __future__ import annotations
 
-from firmware_py.telemetry.tick_record import HeadFix, tick_message
+from firmware_py.telemetry.tick_record import HeadEstimateNow, HeadFix, tick_message
 
 
 def daemon_summary(d) -> dict:
@@ -35,12 +35,14 @@ def daemon_summary(d) -> dict:
 
 def tick_record(d, t_s: float, compute_s: float, deadline_miss: bool) -> dict:
     """`d`: a Daemon, at the end of its tick at t_s."""
-    fix, ps = d.fix, d.path_state
+    fix, ps, head = d.fix, d.path_state, d.head_pose(t_s)
     return tick_message(
         t_s=t_s, tick=d.tick_index, state=d.sm.state.value, frame_id=d.frame_id,
         detection_ids=d.loc.last_detection_ids(),
         fix=None if fix is None else HeadFix(fix.marker_id, fix.stamp_s, fix.yaw_rad),
-        head_xy_m=d.head_xy(t_s), pan_cmd_rad=d.pan_cmd_rad, pan_meas_rad=d.pan_meas_rad,
+        head=None if head is None else HeadEstimateNow(head.x_m, head.y_m, head.yaw_rad, head.age_s, head.sigma_xy_m,
+                                                      head.sigma_yaw_rad),
+        pan_cmd_rad=d.pan_cmd_rad, pan_meas_rad=d.pan_meas_rad,
         controller_kind=d.controller.name, d_p_m=None if ps is None else ps.d_p_m,
         d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=d.follower.output.gait_offset_rad,
         joint_cmd_rad=d.joint_cmd.tolist(), compute_s=compute_s, period_s=d.tick_period_s,

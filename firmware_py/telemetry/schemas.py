@@ -53,6 +53,9 @@ TICK_SCHEMA = {
             x_m=NUM,
             y_m=NUM,
             yaw_rad=NUM,
+            age_s=NUM,  # the prediction's age: since the exposure of the last accepted fix
+            sigma_xy_m=NUM,  # its 1σ, position (worst direction) and yaw
+            sigma_yaw_rad=NUM,
         ),
         "pan": _obj("pan axis", cmd_rad=NUM, meas_rad=NUM),
         "controller": _obj(

@@ -2,7 +2,6 @@
 package needs nothing from the daemon, the devices or the localiser. None = not available on this tick."""
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 
@@ -14,8 +13,19 @@ class HeadFix:
     yaw_rad: float
 
 
+@dataclass(frozen=True)
+class HeadEstimateNow:
+    """The head estimate at the tick: carried from the fix for age_s, with its 1σ."""
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    age_s: float
+    sigma_xy_m: float
+    sigma_yaw_rad: float
+
+
 def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, detection_ids: list,
-                 fix: HeadFix | None, head_xy_m: Sequence[float] | None, pan_cmd_rad: float,
+                 fix: HeadFix | None, head: HeadEstimateNow | None, pan_cmd_rad: float,
                  pan_meas_rad: float | None, controller_kind: str, d_p_m: float | None, d_e_m: float | None,
                  phi_o_rad: float, joint_cmd_rad: list, compute_s: float, period_s: float, deadline_miss: bool,
                  policy_step: bool, new_fix: bool) -> dict:
@@ -31,7 +41,7 @@ def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, det
         "detections": {"count": len(detection_ids), "ids": detection_ids,
                        "used_id": None if fix is None else fix.marker_id,
                        "fix_age_s": None if fix is None else t_s - fix.stamp_s},
-        "head_pose": _head_pose(t_s, fix, head_xy_m),
+        "head_pose": _head_pose(t_s, fix, head),
         "pan": {"cmd_rad": pan_cmd_rad, "meas_rad": pan_meas_rad},
         "controller": {"kind": controller_kind, "d_p_m": d_p_m, "d_e_m": d_e_m, "phi_o_rad": phi_o_rad},
         "joints": {"cmd_rad": joint_cmd_rad},
@@ -39,9 +49,12 @@ def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, det
     }
 
 
-def _head_pose(t_s: float, fix: HeadFix | None, xy_m: Sequence[float] | None) -> dict:
-    return {"valid": fix is not None,
+def _head_pose(t_s: float, fix: HeadFix | None, head: HeadEstimateNow | None) -> dict:
+    return {"valid": fix is not None and head is not None,
             "source": "none" if fix is None else ("marker" if fix.stamp_s == t_s else "predicted"),
-            "x_m": None if xy_m is None else float(xy_m[0]),
-            "y_m": None if xy_m is None else float(xy_m[1]),
-            "yaw_rad": None if fix is None else fix.yaw_rad}
+            "x_m": None if head is None else head.x_m,
+            "y_m": None if head is None else head.y_m,
+            "yaw_rad": None if head is None else head.yaw_rad,
+            "age_s": None if head is None else head.age_s,  # since the exposure of the last accepted fix
+            "sigma_xy_m": None if head is None else head.sigma_xy_m,
+            "sigma_yaw_rad": None if head is None else head.sigma_yaw_rad}

@@ -24,14 +24,14 @@ import numpy as np
 from mujoco import rollout
 
 from firmware_py.config import Config
-from firmware_py.gait import clip_joint_angles, gait_angles_batch, mean_link_yaw, start_ramp
+from firmware_py.gait import clip_joint_angles, gait_angles_batch, start_ramp
 from firmware_py.observation import PREVIEW_M, build_observations, layout
 from firmware_py.paths import TrackerBatch, parse_path
 from firmware_py.reward import RewardParams, reward_terms_batch
 from sim_harness import model as sim
 from sim_harness import perturb
 from sim_harness.envs.tasks import Task
-from sim_harness.sensing import SensedHeadPose
+from sim_harness.sensing import GaitTicks, SensedHeadPose
 
 CAMERA_KNOBS = ("camera_latency_s", "camera_fps", "pose_noise_m")
 
@@ -155,7 +155,7 @@ class SnakeBatch:
         self.steps += 1
         self.track = track = self.tracker.update(self.pose[:, :2])
         if self.perturbable:
-            self._sense(commands)
+            self._sense(actions)
         reached = self.tracker.reached(self.pose[:, :2], track.d_e_m, self.cfg.task.goal_tolerance_m)
         terms = reward_terms_batch(self.reward_params, track.d_p_m, d_e_before, track.d_e_m, head_before,
                                    self.joint_cmd[:, 0], self.step_s, reached)
@@ -166,15 +166,20 @@ class SnakeBatch:
         info["is_success"] = reached
         return StepResult(self.observe(), terms["reward"], reached | lost, truncated, info)
 
-    def _sense(self, commands: np.ndarray) -> None:
+    def _sense(self, actions: np.ndarray) -> None:
         """The daemon's estimate after this step: the sensing model fed the true pose at every tick's end,
-        with the body bend of the commands held then (the daemon's yaw carry-forward)."""
+        with the gait command held over the tick (the daemon's carry-forward; none for joint-angle actions)."""
         nq, k = self.model.nq, self.ticks_per_step
         q = self._states[:, self.substeps - 1::self.substeps, 1:1 + nq]  # [N, ticks, nq] at each tick's end
         poses = sim.head_poses_from_qpos(self.model, self.idx, q.reshape(-1, nq)).reshape(self.n, k, 3)
-        bends = -mean_link_yaw(np.zeros((self.n, k)), commands)  # daemon.body_bend_rad, [N, ticks]
+        ticks_t = (self.t_s - self.step_s)[:, None] + self._tick_offsets_s  # this step's ticks (t_s is past it)
+        gait = None
         for j in range(k):
-            est = self.sensing.step(poses[:, j], bends[:, j])
+            if self.mode == "hierarchical":
+                off = np.clip(actions[:, 0], -self.gait.offset_limit_rad, self.gait.offset_limit_rad)
+                gait = GaitTicks(self.gait.omega_rad_s * ticks_t[:, j], self.gait.amplitude_rad
+                                 * start_ramp(self.gait, ticks_t[:, j]), np.full(self.n, self.gait.frequency_hz), off)
+            est = self.sensing.step(poses[:, j], gait)
         self.estimate = np.where(self.use_estimate[:, None], est, self.pose)
         self.est_track = self.est_tracker.update(self.estimate[:, :2])
 
