@@ -127,18 +127,18 @@ def speed_and_turn(fit: GaitMotionFit, amp_rad, freq_hz, offset_taken_rad):
 
 
 def step(fit: GaitMotionFit, body: BodyMotion, dt_s, amp_rad, freq_hz, offset_rad,
-         yaw_step_rad=None, phase_rad=None, next_phase_rad=None, next_amp_rad=None) -> BodyMotion:
+         yaw_step_rad=None, swing_before=None, swing_after=None) -> BodyMotion:
     """The motion dt_s later under these commands (held over the step). With `yaw_step_rad` (a gyro's yaw
-    change of the head over the step, and the phase and amplitude at both ends of it), the heading follows the
-    measured yaw instead of the turn model. Returns a new BodyMotion."""
+    change of the head over the step) and the (phase, amplitude) that shaped the body at both ends of it, the
+    heading follows the measured yaw instead of the turn model. Returns a new BodyMotion."""
     lag = 1.0 - np.exp(-np.asarray(dt_s, dtype=float) / fit.offset_lag_s)
     off = body.offset_taken_rad + (np.asarray(offset_rad, dtype=float) - body.offset_taken_rad) * lag
     speed, turn = speed_and_turn(fit, amp_rad, freq_hz, off)
     if yaw_step_rad is None:
         heading = body.heading_rad + turn * dt_s
     else:  # the head's yaw moved by the measured step; Θ is what is left of it after the swing and bend
-        before, _ = head_swing(fit, phase_rad, amp_rad, body.offset_taken_rad)
-        after, _ = head_swing(fit, next_phase_rad, amp_rad if next_amp_rad is None else next_amp_rad, off)
+        before, _ = head_swing(fit, *swing_before, body.offset_taken_rad)
+        after, _ = head_swing(fit, *swing_after, off)
         heading = body.heading_rad + yaw_step_rad - (after - before)
     k = fit.bend_per_offset
     travel = 0.5 * (body.heading_rad + k * body.offset_taken_rad + heading + k * off)

@@ -133,8 +133,8 @@ def predict(fit: gm.GaitMotionFit, ep: Episode, anchors: np.ndarray, gyro: bool 
     for j in range(1, last + 1):
         i = anchors + j - 1
         yaw_step = ep.gyro_yaw_step[i] if gyro else None
-        body = gm.step(fit, body, ep.tick_s, ep.amp[i], ep.freq[i], ep.offset[i], yaw_step, ep.phase[i],
-                       ep.phase[i + 1], ep.amp[i + 1])
+        body = gm.step(fit, body, ep.tick_s, ep.amp[i], ep.freq[i], ep.offset[i], yaw_step,
+                       (ep.phase[i], ep.amp[i]), (ep.phase[i + 1], ep.amp[i + 1]))
         if j in at:
             out[at[j]] = gm.head_pose(fit, body, ep.phase[i + 1], ep.amp[i + 1])
     return out

@@ -183,11 +183,13 @@ class Harness:
         else:
             camera_cls = AsyncRenderedCamera if self.realtime else RenderedCamera
         # the daemon's config keeps its camera rate: a perturbed camera is one that differs from the config
+        # the plain twin delivers the gyro itself (devices.camera.gyro_hz); the realsense twin pushes its own
+        gyro = {} if cam.kind == "realsense" else {"gyro_hz": cam.gyro_hz}
         return camera_cls(self.model, self.data, self.idx.camera, cam.width, cam.height,
                           self.perturb.get("camera_fps", cam.fps), self.clock.now, seed=cfg.harness.seed,
                           latency_s=self.perturb.get("camera_latency_s", 0.0),
                           pose_noise_m=self.perturb.get("pose_noise_m", 0.0),
-                          exposure_ms=self.perturb.get("exposure_ms", 0.0))
+                          exposure_ms=self.perturb.get("exposure_ms", 0.0), **gyro)
 
     def _daemon_camera(self, cfg: Config):
         """What the daemon reads: the twin itself, or the real librealsense driver on the twin's device."""
@@ -273,6 +275,10 @@ class Harness:
             self.truth.policy_t_s.append(self.clock.now())
         self._apply_commands()
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        # mj_step leaves positions, the camera and the sensors as its last forward pass saw them, a physics step
+        # before the state it returns: the frame rendered next, the gyro and the truth would be 10 ms old while
+        # the pan twin reads qpos now (a pan slewing at 6 rad/s: 0.06 rad between image and pan angle)
+        mujoco.mj_forward(self.model, self.data)
         self.clock.advance(self.tick_s)
         self._record_truth()
 

@@ -95,13 +95,13 @@ def _reference(latency_s, fps, phase_s, seconds, truth):
     arrived, the tick's command): the camera twin's capture schedule, frames delivered at the first tick at
     least the latency after exposure, newest first."""
     est = HeadEstimator()
-    est.advance(0.0, 0.0)
+    est.advance(0.0)
     est.add_fix(_fix(truth(0.0), 0.0))
     est.command(0.0, _gait(0.0))
     next_s, period, flight, out = phase_s, 1.0 / fps, [], []
     for k in range(1, round(seconds / TICK_S) + 1):
         t = k * TICK_S
-        est.advance(t, 0.0)
+        est.advance(t)
         if t + 1e-9 >= next_s:
             next_s += period
             if next_s <= t:

@@ -246,7 +246,7 @@ class Daemon:
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
         self.stage = Stage.PAN_READ
         self.pan_meas_rad = self.pan_history.add_reading(t, self.links.pan.read_angle(t), self.pan_cmd_rad)
-        self.head.advance(t, self.pan_meas_rad, self.dev.camera.read_gyro() if self.use_gyro else ())
+        self.head.advance(t, self.dev.camera.read_gyro() if self.use_gyro else (), self.pan_history.at)
         self.frame_id = frame.frame_id if frame is not None else None
         if frame is None:
             return

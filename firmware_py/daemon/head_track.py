@@ -8,7 +8,7 @@ fix; it never jumps back to an old fix. A fix may be older than the tick that re
 a detection worker): the estimator anchors it at its own stamp and carries it to now through the commands held
 since (`HISTORY_S` of them). The staleness rules still count the age of the last fix (`age_s`).
 
-Seams: `advance(t, pan, gyro)` once per tick before the fix (the motion up to t), `add_fix(fix)` for an accepted
+Seams: `advance(t, gyro, pan_at)` once per tick before the fix (the motion up to t), `add_fix(fix)` for an accepted
 fix, `command(t, gait)` once the tick's gait command is known, `pose_at(t)` the pose (and σ) at any time from the
 oldest held tick on (the prior for a frame's stamp, the estimate now).
 """
@@ -17,6 +17,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -69,8 +70,7 @@ class _Tick:
     gait: GaitInput  # held from t_s to the next tick
     swing: GaitInput  # the command held up to t_s, carried to it: the body's shape (the head's swing) at t_s
     body: gm.BodyMotion  # at t_s
-    pan_rad: float  # measured at t_s (the gyro turns with the camera: the head's turn is the camera's less this)
-    camera_yaw_rad: float  # the gyro's integral at t_s (unwrapped, from an arbitrary zero), nan without a gyro
+    gyro_head_yaw_rad: float  # the gyro's integral less the pan, at the last gyro sample (nan without a gyro)
 
 
 class YawFilter:
@@ -127,21 +127,20 @@ class HeadEstimator:
         self._anchor_sigma = (FIX_XY_SIGMA_FLOOR_M, FIX_YAW_SIGMA_FLOOR_RAD)
 
     # ------------------------------------------------------------------------------------------- the seams
-    def advance(self, t_s: float, pan_rad: float | None, gyro=()) -> None:
+    def advance(self, t_s: float, gyro=(), pan_at: Callable[[float], float | None] | None = None) -> None:
         """The motion up to t_s under the command held since the last tick; `gyro`: the camera's samples
-        since the last call (GyroSample), `pan_rad` the pan angle measured now."""
-        self._integrate_gyro(gyro)
-        pan = 0.0 if pan_rad is None else float(pan_rad)
-        cam = self._camera_yaw if self.yaw_filter is not None else math.nan
+        since the last call (GyroSample), `pan_at(t)` the pan angle at any recent time (PanHistory.at): the
+        camera turns with the pan, so the head's turn is the gyro's less the pan's over the same interval."""
+        head_yaw = self._gyro_head_yaw(gyro, pan_at)
         if not self._ticks:
             body = gm.BodyMotion(np.array(0.0), np.zeros(2), np.array(0.0))
-            self._ticks.append(_Tick(t_s, STILL, STILL, body, pan, cam))
+            self._ticks.append(_Tick(t_s, STILL, STILL, body, head_yaw))
             return
         last = self._ticks[-1]
         if t_s <= last.t_s:
             return
         carried = last.gait.later(t_s - last.t_s)
-        self._ticks.append(_Tick(t_s, carried, carried, self._stepped(last, t_s, pan, cam), pan, cam))
+        self._ticks.append(_Tick(t_s, carried, carried, self._stepped(last, t_s, head_yaw), head_yaw))
         while self._ticks[-1].t_s - self._ticks[0].t_s > self.history_s:
             self._ticks.popleft()
         if self.yaw_filter is not None:
@@ -156,7 +155,7 @@ class HeadEstimator:
         """An accepted fix (HeadPose: x_m, y_m, yaw_rad, stamp_s, xy_sigma_m, yaw_sigma_rad): the motion anchored
         on it at its stamp and carried through the commands held since to the newest tick."""
         if not self._ticks:
-            self.advance(fix.stamp_s, None)
+            self.advance(fix.stamp_s)
         i = max(0, bisect.bisect_right([k.t_s for k in self._ticks], fix.stamp_s) - 1)
         base = self._ticks[i]
         at = self._carried(base, max(fix.stamp_s, base.t_s))
@@ -189,15 +188,16 @@ class HeadEstimator:
         return self.yaw_filter is not None
 
     # ---------------------------------------------------------------------------------------------- inside
-    def _stepped(self, tick: _Tick, t_s: float, pan: float, cam: float) -> gm.BodyMotion:
+    def _stepped(self, tick: _Tick, t_s: float, gyro_head_yaw: float) -> gm.BodyMotion:
         """tick's motion carried to t_s (the next tick): by the gyro's yaw if there is one, else the model's."""
         dt = t_s - tick.t_s
         g = tick.gait
-        if math.isnan(cam) or math.isnan(tick.camera_yaw_rad):
+        if math.isnan(gyro_head_yaw) or math.isnan(tick.gyro_head_yaw_rad):
             return gm.step(self.fit, tick.body, dt, g.amp_rad, g.freq_hz, g.offset_rad)
-        head_step = (cam - tick.camera_yaw_rad) - (pan - tick.pan_rad) - self.yaw_filter.bias_rad_s * dt
-        return gm.step(self.fit, tick.body, dt, g.amp_rad, g.freq_hz, g.offset_rad, head_step, g.phase_rad,
-                       g.later(dt).phase_rad)
+        head_step = (gyro_head_yaw - tick.gyro_head_yaw_rad) - self.yaw_filter.bias_rad_s * dt
+        after = g.later(dt)  # the next tick's swing: this command carried to it
+        return gm.step(self.fit, tick.body, dt, g.amp_rad, g.freq_hz, g.offset_rad, head_step,
+                       (tick.swing.phase_rad, tick.swing.amp_rad), (after.phase_rad, after.amp_rad))
 
     @staticmethod
     def _swing(tick: _Tick, t_s: float) -> GaitInput:
@@ -220,14 +220,14 @@ class HeadEstimator:
         else:
             nxt = ticks[i + 1] if i + 1 < len(ticks) else None
             w = 0.0 if nxt is None else (stamp_s - base.t_s) / (nxt.t_s - base.t_s)
-            pan = base.pan_rad if nxt is None else base.pan_rad + w * (nxt.pan_rad - base.pan_rad)
-            cam = base.camera_yaw_rad if nxt is None else base.camera_yaw_rad + w * (nxt.camera_yaw_rad - base.camera_yaw_rad)
-            prev = _Tick(stamp_s, gait, gait, body, pan, cam)
+            yaw = base.gyro_head_yaw_rad if nxt is None else (
+                base.gyro_head_yaw_rad + w * (nxt.gyro_head_yaw_rad - base.gyro_head_yaw_rad))
+            prev = _Tick(stamp_s, gait, gait, body, yaw)
             if nxt is None:
                 ticks.append(prev)
                 return
         for k in range(i + 1, len(ticks)):
-            ticks[k].body = self._stepped(prev, ticks[k].t_s, ticks[k].pan_rad, ticks[k].camera_yaw_rad)
+            ticks[k].body = self._stepped(prev, ticks[k].t_s, ticks[k].gyro_head_yaw_rad)
             prev = ticks[k]
 
     def _fused_yaw(self, fix, at: gm.BodyMotion, swing: GaitInput) -> float:
@@ -244,13 +244,17 @@ class HeadEstimator:
         gain = self.yaw_filter.correct(innovation, sigma, fix.stamp_s - self.fix.stamp_s)
         return float(carried) + gain * innovation
 
-    def _integrate_gyro(self, samples) -> None:
+    def _gyro_head_yaw(self, samples, pan_at) -> float:
+        """The gyro's integral (the camera's yaw, from an arbitrary zero) less the pan at the newest sample's
+        stamp: the head's yaw as the gyro sees it, at that instant (nan without a gyro)."""
         for s in samples:
             if self.yaw_filter is None:
                 self.yaw_filter = YawFilter(self._yaw_filter_kind)
             if self._gyro_t is not None and s.stamp_s > self._gyro_t:
                 self._camera_yaw += s.yaw_rate_rad_s * (s.stamp_s - self._gyro_t)
             self._gyro_t = s.stamp_s if self._gyro_t is None else max(self._gyro_t, s.stamp_s)
+        pan = None if pan_at is None or self._gyro_t is None else pan_at(self._gyro_t)
+        return math.nan if self.yaw_filter is None else self._camera_yaw - (0.0 if pan is None else pan)
 
     def _sigma(self, age_s: float) -> tuple[float, float]:
         fix_xy, fix_yaw = self._anchor_sigma

@@ -27,6 +27,10 @@ Perturbations (sim_harness/perturb.py, `--perturb`; docs/harness.md):
     pose_noise_m          each frame is rendered from a camera displaced by Gaussian noise of this σ in world
                           x and y and turned by σ / POSE_NOISE_YAW_LEVER_M about z (as sim_harness.sensing models a fix),
                           so the unchanged localiser solves a noisy head pose from real pixels
+
+The camera's gyro (`gyro_hz` > 0, the config's devices.camera.gyro_hz): the simulated BMI055 (twins/gyro.py) on
+the camera's true rate, sampled at each capture() and handed over by read_gyro() in the mount frame, as the
+realsense driver delivers it; a frozen or dropping colour stream leaves it running (it is a separate stream).
 """
 from __future__ import annotations
 
@@ -39,9 +43,11 @@ import time
 import mujoco
 import numpy as np
 
-from firmware_py.devices.base import Camera, Frame
+from firmware_py.devices.base import Camera, Frame, GyroSample
+from firmware_py.devices.realsense.d435i import IMU_TO_MOUNT
 from sim_harness import model as sim
 from sim_harness.perturb import POSE_NOISE_YAW_LEVER_M
+from sim_harness.twins.gyro import CameraRate, GyroTwin
 from sim_harness.twins.motion_blur import apply_blur, image_motion_px_s
 
 _BOARD = re.compile(r"^board\d+_tag(\d+)$")
@@ -100,7 +106,7 @@ class jittered_camera:
 class RenderedCamera(Camera):
     def __init__(self, model, data, camera_id: int, width: int, height: int, fps: float, clock,
                  sensor_noise: bool = True, seed: int = 0, latency_s: float = 0.0, pose_noise_m: float = 0.0,
-                 exposure_ms: float = 0.0):
+                 exposure_ms: float = 0.0, gyro_hz: int = 0):
         self.model, self.data, self.camera_id = model, data, camera_id
         self.width, self.height, self.period_s, self.clock = width, height, 1.0 / fps, clock
         self._renderer = None
@@ -138,6 +144,10 @@ class RenderedCamera(Camera):
         self._focal_px = sim.focal_px(model, camera_id, height)
         self._tag_geom_ids = np.array(sorted(self._geom_group), dtype=int)
         self.last_smear_px: tuple[float, float] | None = None
+        # the plain twin's own gyro (the realsense twin pushes its own into librealsense: RealsenseFeed._gyro)
+        self._imu = GyroTwin(gyro_hz, seed) if gyro_hz > 0 else None
+        self._imu_rate = CameraRate(sim.SnakeIndex.of(model)) if gyro_hz > 0 else None
+        self._imu_samples: list[GyroSample] = []
 
     @property
     def tag_ids(self) -> list[int]:
@@ -162,6 +172,7 @@ class RenderedCamera(Camera):
         """Expose a frame if one is due (called by the harness, outside the daemon's tick)."""
         if not self._running():
             return
+        self._sample_gyro()
         self._collect()
         now = self.clock()
         self._arrive(now)
@@ -235,6 +246,18 @@ class RenderedCamera(Camera):
     def _hand_over(self, frame: Frame) -> None:
         """A frame has reached the driver's side (the realsense twin pushes it into librealsense instead)."""
         self._pending = frame
+
+    def _sample_gyro(self) -> None:
+        if self._imu is None:
+            return
+        now = self.clock()
+        for t, rate in self._imu.advance(now, self._imu_rate(now, self.data), hold=True):
+            mount = IMU_TO_MOUNT @ rate
+            self._imu_samples.append(GyroSample(t, float(mount[2]), (float(mount[0]), float(mount[1]), float(mount[2]))))
+
+    def read_gyro(self) -> list[GyroSample]:
+        samples, self._imu_samples = self._imu_samples, []
+        return samples
 
     def read_latest(self, timeout_s: float) -> Frame | None:
         if self.read_delay_s > 0.0:

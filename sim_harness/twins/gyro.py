@@ -10,9 +10,10 @@ From the BMI055 data sheet (Bosch Sensortec, BST-BMI055-DS000, gyroscope specifi
   The bias wanders as a random walk that reaches that much in 10 minutes (as if the head's temperature
   wandered by 1 K over a run): 0.015 °/s / √600 s per √s. This last figure is our assumption, not Bosch's.
 
-The physics runs at 100 Hz and the harness ticks at 50 Hz, so the true rate is read once per tick and the
-gyro's samples between two ticks are interpolated linearly (the gait moves the head at ~1 Hz: the
-interpolation error is far below the noise).
+The physics runs at 100 Hz and the harness ticks at 50 Hz, so the true rate is known once per tick. The twins
+give GyroTwin the tick's mean yaw rate (`CameraRate`: from the camera's yaw at both ends of the tick), held over the tick's samples, so the samples integrate to the camera's true turn: the pan slews at
+6 rad/s within a few ms, which samples interpolated between two point readings a tick apart would integrate
+wrong by up to ~0.03 rad a slew (measured: 1.4° of yaw error a second against the head's true yaw).
 """
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from sim_harness import model as sim
 
 DEG = math.pi / 180.0
 
@@ -48,8 +51,9 @@ class GyroTwin:
     def sample_sigma_rad_s(self) -> float:
         return self.spec.noise_density_rad_s_sqrt_hz * math.sqrt(self.rate_hz / 2.0)
 
-    def advance(self, t_s: float, true_rate_rad_s: np.ndarray) -> list[tuple[float, np.ndarray]]:
-        """The samples (time s, rate xyz rad/s) due in (previous t_s, t_s]; none on the first call."""
+    def advance(self, t_s: float, true_rate_rad_s: np.ndarray, hold: bool = False) -> list[tuple[float, np.ndarray]]:
+        """The samples (time s, rate xyz rad/s) due in (previous t_s, t_s]; none on the first call. `hold`: the
+        rate is the interval's mean, every sample in it measures it (else interpolated from the last call's)."""
         rate = np.asarray(true_rate_rad_s, dtype=float)
         out: list[tuple[float, np.ndarray]] = []
         if self._last is None:
@@ -58,7 +62,7 @@ class GyroTwin:
             t0, r0 = self._last
             while self._next_k / self.rate_hz <= t_s + 1e-9:
                 t = self._next_k / self.rate_hz
-                w = (t - t0) / (t_s - t0) if t_s > t0 else 1.0
+                w = 1.0 if hold or t_s <= t0 else (t - t0) / (t_s - t0)
                 out.append((t, self._measured(r0 + w * (rate - r0))))
                 self._next_k += 1
         self._last = (t_s, rate)
@@ -70,3 +74,21 @@ class GyroTwin:
         dt = 1.0 / self.rate_hz
         self.bias_rad_s = self.bias_rad_s + self._rng.standard_normal(3) * self.spec.bias_walk_rad_s_sqrt_s * math.sqrt(dt)
         return true_rate + self.bias_rad_s + self._rng.standard_normal(3) * self.sample_sigma_rad_s
+
+
+class CameraRate:
+    """The camera's true angular rate over the tick just simulated (IMU axes: x right, y down, z forward): the
+    yaw rate as the exact mean over the tick (the camera's yaw at both ends), the other axes from the sensor."""
+
+    def __init__(self, idx: sim.SnakeIndex):
+        self.idx = idx
+        self._last: tuple[float, float] | None = None
+
+    def __call__(self, t_s: float, data) -> np.ndarray:
+        yaw = sim.camera_yaw(data, self.idx)
+        rate = sim.camera_gyro(data, self.idx)
+        if self._last is not None and t_s > self._last[0]:
+            turn = math.remainder(yaw - self._last[1], 2.0 * math.pi)
+            rate[1] = -turn / (t_s - self._last[0])  # the IMU's y points down: a turn to the left is −y
+        self._last = (t_s, yaw)
+        return rate

@@ -28,7 +28,7 @@ from firmware_py.devices.base import Frame
 from firmware_py.devices.realsense.discovery import INSTALL_HINT
 from sim_harness import model as sim
 from sim_harness.twins.camera import AsyncRenderedCamera, RenderedCamera
-from sim_harness.twins.gyro import GyroTwin
+from sim_harness.twins.gyro import CameraRate, GyroTwin
 
 SYSTEM_EPOCH_S = 1.8e9  # the simulated system clock = simulated time + this (a date in 2027, as time.time())
 SERIAL = "SIM0D435I001"
@@ -161,7 +161,9 @@ class RealsenseFeed:
             return
         if self._gyro is None or self._gyro.rate_hz != active[0].fps():
             self._gyro = GyroTwin(active[0].fps(), self._gyro_seed, noisy=self._gyro_noise)
-        for t, rate in self._gyro.advance(self.clock(), sim.camera_gyro(self.data, self._idx)):
+            self._camera_rate = CameraRate(self._idx)
+        now = self.clock()
+        for t, rate in self._gyro.advance(now, self._camera_rate(now, self.data), hold=True):
             self.gyro_pushed += 1
             dev.push_gyro(active[0], rate, self.gyro_pushed, t + SYSTEM_EPOCH_S)
 
