@@ -103,6 +103,8 @@ def test_a_hand_over_is_held_for_its_seconds_on_the_clock_however_often_it_is_as
     assert a.followed_id == 1
     if calls_between:  # every tick, as in FOLLOW; or none at all (say a daemon in ACQUIRE)
         for k in range(1, round(HANDOVER_HOLD_S / TICK_S)):
+            a.on_frame(10.0 + k * TICK_S, [1])  # A in the image and giving fixes: only the hold is asked
+            a.on_fix([1], P2, YAW, 10.0 + k * TICK_S)
             a.command(10.0 + k * TICK_S, YAW, P2)
             assert a.followed_id == 1  # held, though B is the better board from P2
     a.command(10.0 + HANDOVER_HOLD_S + TICK_S, YAW, P2)

@@ -172,6 +172,7 @@ def run_one(cfg, realtime: bool = False, windows=()) -> dict:
     s = run.summary
     out = {"path": cfg.task.path, "start": list(cfg.harness.start), "controller": cfg.controller.kind,
            "duration_s": s["duration_s"], "final_state": s["final_state"], "converged": s["converged"],
+           "convergence_time_s": s["convergence_time_s"],
            "cross_track_mean_m": s["cross_track_mean_m"], "cross_track_p95_m": s["cross_track_p95_m"],
            "localization_error_mean_m": s["localization_error_mean_m"],
            "marker_visible_frac": s["marker_visible_frac"], "reached_target": s.get("reached_target"),

@@ -40,6 +40,9 @@ localization:
     edge_margin_px: 3.0          # tags this close to the frame edge (or one code bit) are not used
     max_obliqueness_deg: 45.0    # aim marker: keep the board while it is seen within this of face-on
     max_range_m: 5.0             # aim marker: boards further than this are not aimed at (0.24 m tag: ~30 px)
+    board_drop_after_s: 0.4      # aim marker: a board whose detections give no accepted fix this long is dropped
+    handover_appear_s: 0.6       # aim marker: a board handed over to must appear in the image within this
+    look_sweep_rad_s: 2.0        # a stale fix: the pan looks around where the boards should be, at this rate
 
 pan:
   limit_rad: 2.4435              # ±140°

@@ -196,8 +196,11 @@ class Daemon:
         return None
 
     def _follow(self, t: float) -> Go | None:
+        """FOLLOW, in the sub-mode the fix's age gives (fix_rules.FixAge): FRESH, the pan on the board; AGEING,
+        the gait slowed and the pan looking where the boards should be (PanAim.look); LOST, stop and search."""
         age_s = self.head.age_s(t)
-        if self.fix_rules.judge(t, age_s) is FixAge.LOST:
+        fix_age = self.fix_rules.judge(t, age_s)
+        if fix_age is FixAge.LOST:
             self.joint_cmd = np.zeros(self.gait.n_joints)
             return Go(State.ACQUIRE, f"no marker fix for {age_s:.2f} s: stopped, searching")
         if self.follower.policy_due(self.tick_index):
@@ -208,7 +211,10 @@ class Daemon:
         scale = self.fix_rules.amplitude_scale(age_s)
         self.joint_cmd = self.follower.joint_command(t, scale)
         self.gait_cmd = self.follower.gait_input(t, scale)
-        self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
+        if fix_age is FixAge.AGEING:
+            self._look_for_boards(t)
+        else:
+            self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
         return None
 
     def _recover(self, t: float) -> Go | None:
@@ -280,6 +286,12 @@ class Daemon:
         if pose is not None:
             self.pan_cmd_rad = self.loc.pan.command(t, pose.yaw_rad, pose.xy, self.loc.last_detection_ids(),
                                                     self.fix.marker_ids)
+
+    def _look_for_boards(self, t: float) -> None:
+        """A stale fix: the pan sweeps around the boards' predicted bearings, within the prediction's σ."""
+        self.stage = Stage.PAN_AIM
+        pose = self.head.pose_at(t)
+        self.pan_cmd_rad = self.loc.pan.look(t, pose.yaw_rad, pose.xy, pose.sigma_xy_m, pose.sigma_yaw_rad)
 
     def _actuate(self, t: float) -> Go | None:
         """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal;

@@ -63,6 +63,13 @@ class EstimatorTuning:
     # aim "marker": the pan keeps its board while it is seen within this of face-on
     max_obliqueness_deg: float = spec(1.0, 89.0, default=45.0)
     max_range_m: float = spec(0.1, 100.0, default=5.0)  # a 0.24 m tag is ~30 px across at 5 m: still decoded
+    # aim "marker": a followed board whose detections give no accepted fix this long is no longer kept (while
+    # it is in the image or other boards give fixes), and is not chosen again until it gives one or this passes
+    board_drop_after_s: float = spec(0.05, 10.0, default=0.4)
+    # aim "marker": a board handed over to that has not appeared in the image within this is given up
+    handover_appear_s: float = spec(0.05, 10.0, default=0.6)
+    # a stale fix: the pan sweeps around where the boards should be at this rate before the robot stops
+    look_sweep_rad_s: float = spec(0.1, 12.0, default=2.0)
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,9 @@ class Localizer:
         self.detector = TagDetector(family=marker_map.tag_family, quad_decimate=decimate)
         self.estimator = LocalizationEstimator(marker_map, geometry, tuning=tuning, intrinsics=intrinsics)
         self.pan = PanAim(marker_map, pan_limit_rad, math.radians(tuning.switch_margin_deg), aim,
-                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m)
+                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m,
+                          board_drop_after_s=tuning.board_drop_after_s, handover_appear_s=tuning.handover_appear_s,
+                          look_sweep_rad_s=tuning.look_sweep_rad_s)
         self._ids: list[int] = []
         self.last_detections: list = []  # every tag found in the last frame (Detection)
 
@@ -52,10 +54,11 @@ class Localizer:
             dets = self.detector.detect(gray, self.intrinsics, size, estimate_pose=False)
         self.last_detections = dets
         self._ids = [d.id for d in dets]
+        self.pan.on_frame(frame.stamp_s, self._ids)
         fix = self.estimator.update(dets, pan_angle_at_capture_rad, frame.stamp_s, head_yaw_prior,
                                     followed_id=self.pan.followed_id)
         if fix is not None:
-            self.pan.on_fix(fix.marker_ids, (fix.x_m, fix.y_m), fix.yaw_rad)
+            self.pan.on_fix(fix.marker_ids, (fix.x_m, fix.y_m), fix.yaw_rad, fix.stamp_s)
         return fix
 
     def last_detection_ids(self) -> list[int]:

@@ -32,6 +32,9 @@ from .marker_map import Marker, MarkerMap
 
 AIMS = ("marker", "square")
 HANDOVER_HOLD_S = 1.5  # a board just handed over to is kept this long (on the injected clock) if the pan reaches it
+RECENT_SEEN_S = 1.5  # a board in an image this recently is preferred when handing over (after those in it now)
+LOOK_SIGMAS = 3.0  # the look sweep covers the board's predicted bearing ± this many σ …
+LOOK_MIN_RAD, LOOK_MAX_RAD = 0.15, 0.5  # … and at least / at most this (the image is ±0.48 rad wide)
 DRIFT_TAU_S = 1.0  # the aim's drift (which way a lost board went) is its command rate smoothed over this: the
 #                    gait swings the head, and the aim with it, ±0.26 rad every 2 s; the bearing drifts slowly
 _CURRENT_SLACK_RAD = math.radians(10.0)  # the current board's slack on the hand-over rules (hysteresis)
@@ -62,12 +65,21 @@ class PanAim:
     its side, the hand-over measures the swing from it."""
 
     def __init__(self, marker_map: MarkerMap, limit_rad: float, switch_margin_rad: float, aim: str = "square",
-                 max_obliqueness_rad: float = math.radians(45.0), max_range_m: float = 5.0):
+                 max_obliqueness_rad: float = math.radians(45.0), max_range_m: float = 5.0, *,
+                 board_drop_after_s: float = 0.4, handover_appear_s: float = 0.6, look_sweep_rad_s: float = 2.0):
         if aim not in AIMS:
             raise ValueError(f"aim must be 'square' or 'marker', got {aim!r}")
         self.marker_map, self.aim = marker_map, aim
         self.limit_rad, self.switch_margin_rad = float(limit_rad), float(switch_margin_rad)
         self.max_obliqueness_rad, self.max_range_m = float(max_obliqueness_rad), float(max_range_m)
+        self.board_drop_after_s, self.handover_appear_s = float(board_drop_after_s), float(handover_appear_s)
+        self.look_sweep_rad_s = float(look_sweep_rad_s)
+        self._seen_s: dict[int, float] = {}  # id → when it was last in an image (the frame's stamp)
+        self._fixed_s: dict[int, float] = {}  # id → when it was last used in an accepted fix
+        self._last_fix_s = -math.inf
+        self._handed: tuple[float, int] | None = None  # (when, to which board) the last hand-over
+        self._refused_until: dict[int, float] = {}  # boards given up on: not chosen again before then
+        self._look: tuple[float, list[int]] | None = None  # (start, boards) of the look sweep in progress
         self.followed_id: int | None = None
         self.last_cmd_rad: float | None = None
         self._drift_rad_s = 0.0  # the aim's command rate, smoothed (DRIFT_TAU_S): the sweep starts that way
@@ -82,12 +94,23 @@ class PanAim:
         return self.limit_rad - self.switch_margin_rad
 
     # ------------------------------------------------------------------------------------ the decisions
-    def on_fix(self, used_ids: Sequence[int], head_xy_m: Sequence[float], head_yaw_rad: float) -> None:
-        """A new fix, solved from `used_ids` (most prominent first), the head at head_xy_m / head_yaw_rad at
-        its capture: the board to follow (see the module docstring)."""
+    def on_frame(self, stamp_s: float, detected_ids: Collection[int]) -> None:
+        """The tags in a frame exposed at stamp_s: those boards are in the image."""
+        for i in detected_ids:
+            self._seen_s[i] = stamp_s
+
+    def on_fix(self, used_ids: Sequence[int], head_xy_m: Sequence[float], head_yaw_rad: float,
+               stamp_s: float | None = None) -> None:
+        """A new accepted fix, solved from `used_ids` (most prominent first), the head at head_xy_m /
+        head_yaw_rad at its capture (stamp_s): the board to follow (see the module docstring)."""
         used = [m for m in (self.marker_map.get(i) for i in used_ids) if m is not None]
         if not used:
             return
+        if stamp_s is not None:
+            self._last_fix_s = stamp_s
+            for m in used:
+                self._fixed_s[m.id] = stamp_s
+                self._refused_until.pop(m.id, None)  # it gives fixes again
         if self.aim == "marker":
             if self.followed_id is None:  # the first fix: the visible board seen most face-on
                 here = np.asarray(head_xy_m, dtype=float)
@@ -117,11 +140,50 @@ class PanAim:
             side = self.last_cmd_rad if self.last_cmd_rad else target  # never swing it round the front
             target = math.copysign(lim, side)
         self._track_drift(t_s, target)
-        self._sweep_from = None
+        self._sweep_from = self._look = None
         return self._sent(target)
+
+    def look(self, t_s: float, head_yaw_rad: float, head_xy_m: Sequence[float], sigma_xy_m: float,
+             sigma_yaw_rad: float) -> float:
+        """A stale fix (no accepted one for localization.fix_slow_after_s): a short sweep around where the
+        followed board should be, then around the next candidate, by turns, each over its predicted bearing ±
+        LOOK_SIGMAS σ of the prediction (LOOK_MIN_RAD … LOOK_MAX_RAD) at look_sweep_rad_s, while the robot
+        drives on slowly. The stop-and-search (`sweep`) comes only after it."""
+        here = np.asarray(head_xy_m, dtype=float)
+        if self._look is None:
+            self._look = (t_s, self._look_boards(t_s, here, head_yaw_rad))
+        t0, ids = self._look
+        if not ids:
+            return self._sent(self.last_cmd_rad or 0.0)
+        spans = [self._look_span(self.marker_map.get(i), here, sigma_xy_m, sigma_yaw_rad) for i in ids]
+        legs = [4.0 * a / self.look_sweep_rad_s for a in spans]  # centre → +a → −a → centre
+        e = (t_s - t0) % sum(legs)
+        k = 0
+        while e >= legs[k]:
+            e, k = e - legs[k], k + 1
+        offset = search_pan_angle(e, 0.0, 1, self.look_sweep_rad_s, spans[k])
+        target = wrap_angle(self.aim_yaw(self.marker_map.get(ids[k]), here) - head_yaw_rad) + offset
+        self._sweep_from = None
+        return self._sent(float(np.clip(target, -self.limit_rad, self.limit_rad)))
+
+    def _look_boards(self, t_s: float, here: np.ndarray, head_yaw_rad: float) -> list[int]:
+        """The followed board and the best other candidate (a different board), from the prediction now."""
+        ids = [] if self.followed_id is None else [self.followed_id]
+        followed = None if self.followed_id is None else self.marker_map.get(self.followed_id)
+        others = [m for m in self._candidates(t_s, here, head_yaw_rad)
+                  if followed is None or not np.allclose(self.board_centre(m), self.board_centre(followed))]
+        if others:
+            ids.append(min(others, key=self._rank(t_s, here, head_yaw_rad, set())).id)
+        return ids
+
+    def _look_span(self, marker: Marker, here: np.ndarray, sigma_xy_m: float, sigma_yaw_rad: float) -> float:
+        dist = max(float(np.hypot(*(self.board_centre(marker) - here))), 0.3)
+        sigma = math.atan2(sigma_xy_m, dist) + sigma_yaw_rad
+        return float(np.clip(LOOK_SIGMAS * sigma, LOOK_MIN_RAD, LOOK_MAX_RAD))
 
     def sweep(self, elapsed_s: float, sweep_rad_s: float) -> float:
         """The acquire sweep, `elapsed_s` into it: from the last command, the way the commands were moving."""
+        self._look = None
         if self._sweep_from is None:
             self._sweep_from = (self.last_cmd_rad or 0.0, 1 if self._drift_rad_s >= 0.0 else -1)
             self._aimed, self._drift_rad_s = None, 0.0  # a new drift after the sweep
@@ -130,7 +192,7 @@ class PanAim:
 
     def centre(self) -> float:
         """The safe pose's pan angle (start-up, the stops)."""
-        self._sweep_from = None
+        self._sweep_from = self._look = None
         return self._sent(0.0)
 
     def _sent(self, angle_rad: float) -> float:
@@ -153,35 +215,63 @@ class PanAim:
 
     def _handover(self, t_s: float, head_xy_m: Sequence[float], head_yaw_rad: float, seen: set[int]) -> int:
         """The board the pan should look at: the current one while it is seen within max_obliqueness of
-        face-on, within max_range_m and within the pan's reach less the switch margin; otherwise the board
-        that is, seen most face-on (then nearest). Chosen from the map, so the pan turns to the next board
-        before the current one is lost: the paper's future work, selecting a marker in the direction the
-        head faces."""
+        face-on, within max_range_m and within the pan's reach less the switch margin, and while it gives fixes
+        (`_failing`); otherwise the board that is, preferring those in the image (`_rank`). Chosen from the map,
+        so the pan turns to the next board before the current one is lost: the paper's future work, selecting
+        a marker in the direction the head faces."""
         here = np.asarray(head_xy_m, dtype=float)
         current = self.marker_map.get(self.followed_id)
-        # hysteresis: the head swings ±0.26 rad with the gait, so a board at the edge of the rules would be
-        # dropped and taken back every half wave; the current board keeps 10° of slack on both rules, and a
-        # board just handed over to is kept for HANDOVER_HOLD_S if the pan reaches it
-        held = t_s < self._hold_until_s - _HOLD_EPS_S
-        if current is not None and (self._feasible(current, here, head_yaw_rad, _CURRENT_SLACK_RAD)
-                                    or (held and self._feasible(current, here, head_yaw_rad,
-                                                                self.switch_margin_rad))):
+        if current is not None and self._keeps(t_s, current, here, head_yaw_rad):
             return current.id
-        options = [m for m in self.marker_map.markers.values() if self._feasible(m, here, head_yaw_rad)]
+        if current is not None and self._failing(t_s, current.id):  # given up on: not taken again at once
+            self._refused_until[current.id] = t_s + self.board_drop_after_s
+        options = self._candidates(t_s, here, head_yaw_rad)
         if not options:
             return self.followed_id
+        best = min(options, key=self._rank(t_s, here, head_yaw_rad, seen))
+        self._hold_until_s = t_s + HANDOVER_HOLD_S
+        if best.id != self.followed_id:
+            self._handed = (t_s, best.id)
+        return best.id
+
+    def _keeps(self, t_s: float, current: Marker, here: np.ndarray, head_yaw_rad: float) -> bool:
+        """Hysteresis: the head swings ±0.26 rad with the gait, so a board at the edge of the rules would be
+        dropped and taken back every half wave; the current board keeps 10° of slack on the geometric rules,
+        and a board just handed over to is kept for HANDOVER_HOLD_S if the pan reaches it. Either way only
+        while it gives fixes."""
+        held = t_s < self._hold_until_s - _HOLD_EPS_S
+        reachable = (self._feasible(current, here, head_yaw_rad, _CURRENT_SLACK_RAD)
+                     or (held and self._feasible(current, here, head_yaw_rad, self.switch_margin_rad)))
+        return reachable and not self._failing(t_s, current.id)
+
+    def _failing(self, t_s: float, marker_id: int) -> bool:
+        """The followed board gives the pan nothing to go on: handed over to and not in an image within
+        handover_appear_s; or no accepted fix from it for board_drop_after_s (counted from the hand-over at the
+        earliest) while it is in the image or other boards give fixes (all blind: the look sweep's business)."""
+        handed_s = self._handed[0] if self._handed is not None and self._handed[1] == marker_id else -math.inf
+        if self._seen_s.get(marker_id, -math.inf) < handed_s and t_s - handed_s > self.handover_appear_s:
+            return True
+        since_fix = t_s - max(self._fixed_s.get(marker_id, -math.inf), handed_s)
+        busy = (t_s - self._seen_s.get(marker_id, -math.inf) <= self.board_drop_after_s
+                or t_s - self._last_fix_s <= self.board_drop_after_s)
+        return since_fix > self.board_drop_after_s and busy
+
+    def _candidates(self, t_s: float, here: np.ndarray, head_yaw_rad: float) -> list[Marker]:
+        return [m for m in self.marker_map.markers.values() if self._feasible(m, here, head_yaw_rad)
+                and t_s >= self._refused_until.get(m.id, -math.inf) and m.id != self.followed_id]
+
+    def _rank(self, t_s: float, here: np.ndarray, head_yaw_rad: float, seen: Collection[int]):
+        """A board already in the image first, then one seen in the last RECENT_SEEN_S (the board just left:
+        "back to the last board seen"), then the shortest swing of the pan (the view goes empty while it turns:
+        6 rad/s at best), then the most face-on, then the nearest."""
         now = self.last_cmd_rad or 0.0
 
-        def swing(m: Marker) -> float:  # how far the pan must turn to it
-            return abs(wrap_angle(self.aim_yaw(m, here) - head_yaw_rad) - now)
-
-        # a board already in the image first, then the shortest swing of the pan (the view goes empty while
-        # it turns: 6 rad/s at best), then the most face-on, then the nearest
-        best = min(options, key=lambda m: (m.id not in seen, round(swing(m) / 0.35),
-                                           round(self.obliqueness(m, here) / 0.17),
-                                           float(np.hypot(*(self.board_centre(m) - here))), m.id))
-        self._hold_until_s = t_s + HANDOVER_HOLD_S
-        return best.id
+        def key(m: Marker):
+            swing = abs(wrap_angle(self.aim_yaw(m, here) - head_yaw_rad) - now)
+            recent = t_s - self._seen_s.get(m.id, -math.inf) <= RECENT_SEEN_S
+            return (m.id not in seen, not recent, round(swing / 0.35), round(self.obliqueness(m, here) / 0.17),
+                    float(np.hypot(*(self.board_centre(m) - here))), m.id)
+        return key
 
     # -------------------------------------------------------------------------------------- the geometry
     def board_centre(self, marker: Marker) -> np.ndarray:
@@ -206,3 +296,5 @@ class PanAim:
         self.followed_id = None
         self.last_cmd_rad = None
         self._drift_rad_s, self._aimed, self._hold_until_s, self._sweep_from = 0.0, None, -math.inf, None
+        self._seen_s, self._fixed_s, self._refused_until = {}, {}, {}
+        self._last_fix_s, self._handed, self._look = -math.inf, None, None
