@@ -50,8 +50,7 @@ def estimate(daemon, t: float):
 
 
 def refused_count(daemon) -> int | None:
-    stats = getattr(daemon.loc.estimator, "gate_stats", None)
-    return None if stats is None else stats.held_back
+    return daemon.loc.gate.held_back
 
 
 class Watch:

@@ -32,7 +32,7 @@ from firmware_py.daemon.states import ACT_ON_ENTRY, TERMINAL, Go, State, StateMa
 from firmware_py.daemon.summary import daemon_summary, tick_record
 from firmware_py.daemon.timing import OverrunWatch, TickPacer, TickTimes
 from firmware_py.devices.base import DeviceError
-from firmware_py.localization.estimator import HeadPose
+from firmware_py.localization.estimator import HeadPose, PosePrior
 from firmware_py.paths import PathState
 
 __all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord"]
@@ -258,13 +258,18 @@ class Daemon:
             return
         self.stats.frames += 1
         self.stage = Stage.LOCALISATION
-        fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s))  # the pan when it was exposed
+        # the pan when it was exposed; the prediction then (the solver's yaw prior, the fix gate)
+        fix = self.loc.update(frame, self.pan_history.at(frame.stamp_s), prior=self._prior_at(frame.stamp_s))
         self.stage = Stage.TELEMETRY
         self.rec.frame(frame, self.loc.last_detections, fix)  # references: encoded off the tick, if recorded
         if fix is not None:
             self.stats.fixes += 1
             self.new_fix = True
             self.head.add_fix(fix)
+
+    def _prior_at(self, stamp_s: float) -> PosePrior | None:
+        pose = self.head.pose_at(stamp_s)
+        return None if pose is None else PosePrior(pose.x_m, pose.y_m, pose.yaw_rad, pose.sigma_xy_m, pose.sigma_yaw_rad)
 
     def _policy_step(self, t: float) -> Go | None:
         """The path task moved on to the head; GOAL if the target is reached, else the controller's step."""

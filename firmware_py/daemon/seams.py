@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
     from firmware_py.devices.base import Frame
-    from firmware_py.localization.estimator import HeadPose
+    from firmware_py.localization.estimator import GateStats, HeadPose, PosePrior
     from firmware_py.localization.pan_aim import PanAim
 
 
@@ -62,8 +62,12 @@ class Localizer(Protocol):
 
     pan: PanAim
 
-    def update(self, frame: Frame, pan_angle_at_capture_rad: float) -> HeadPose | None: ...
+    def update(self, frame: Frame, pan_angle_at_capture_rad: float, prior: PosePrior | None = None
+               ) -> HeadPose | None: ...
 
     def last_detection_ids(self) -> list[int]: ...
+
+    @property
+    def gate(self) -> GateStats: ...
 
     def close(self) -> None: ...

@@ -14,6 +14,8 @@ def daemon_summary(d) -> dict:
         "ticks": d.tick_index,
         "frames": stats.frames,
         "fixes": stats.fixes,
+        "fixes_held_back": d.loc.gate.held_back,  # far from the prediction: held until a second frame agreed
+        "fixes_confirmed": d.loc.gate.confirmed,  # of those, confirmed by the next frame and accepted
         "policy_steps": stats.policy_steps,
         "deadline_misses": stats.deadline_misses,
         "tick_p50_ms": ct.percentile(50),

@@ -70,6 +70,9 @@ class EstimatorTuning:
     handover_appear_s: float = spec(0.05, 10.0, default=0.6)
     # a stale fix: the pan sweeps around where the boards should be at this rate before the robot stops
     look_sweep_rad_s: float = spec(0.1, 12.0, default=2.0)
+    # a fix further from the prediction than this (χ² over x, y and yaw with the prediction's and the fix's σ;
+    # 16.3: 0.1 % of good fixes) is held back until the next frame's agrees with it; 0 = no gate
+    fix_gate_chi2: float = spec(0.0, 1e6, default=16.3)
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,28 @@ class HeadPose:
     xy_sigma_m: float = 0.0  # 1σ of the position along its worst horizontal direction, same assumption
 
 
+@dataclass(frozen=True)
+class PosePrior:
+    """What the daemon predicts for the head at a frame's exposure (its between-fix estimator), and how sure
+    it is: the solver's yaw prior, and the gate a fix must pass."""
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    sigma_xy_m: float
+    sigma_yaw_rad: float
+
+
+@dataclass
+class GateStats:
+    """How the gate has judged the fixes (for the run summary and the study of wrong fixes)."""
+
+    accepted: int = 0  # passed the gate (or no prediction to judge them by)
+    held_back: int = 0  # further from the prediction than the gate: held until a second frame agreed
+    confirmed: int = 0  # held back, then confirmed by the next frame: accepted
+    last_chi2: float | None = None  # of the last solution judged
+
+
 def head_pose_from_detection(marker: Marker, det_R: np.ndarray, det_t: np.ndarray, pan_rad: float,
                              geometry: HeadGeometry, stamp_s: float = 0.0) -> HeadPose:
     """Eqs. 4–5 for one detection's own 6-DOF pose (the paper's estimate; a start for the level solver)."""
@@ -108,6 +133,13 @@ def head_pose_from_detection(marker: Marker, det_R: np.ndarray, det_t: np.ndarra
 
 _TRACK_FROM_LAST_S = 0.5  # a solution at most this old is a start good enough to solve from alone
 _MAX_PRIOR_SIGMAS = 5.0  # a solution this many σ from level fits the corners by tilting, not by being right
+# the prediction's yaw as the solver's prior is never trusted to better than this: a gyro's yaw drifts ~0.1°/s
+# and carries the pan's reading error; 0.5° still tells a single tag's mirror pose (2θ_ac away) from the robot
+_PRIOR_YAW_FLOOR_RAD = math.radians(0.5)
+_FIX_XY_SIGMA_FLOOR_M = 0.01  # the solver's σ assumes perfect corners: a fix is never held to better than this
+_FIX_YAW_SIGMA_FLOOR_RAD = math.radians(0.3)
+_CONFIRM_WITHIN_S = 0.5  # a held-back fix is confirmed only by a frame this soon after it
+_CONFIRM_MOTION_M, _CONFIRM_MOTION_RAD = 0.03, 0.02  # the prediction's own error between two frames
 
 DEFAULT_TUNING = EstimatorTuning()
 
@@ -127,6 +159,8 @@ class LocalizationEstimator:
         self._map_corners = None  # cache for expected_corners_px
         self._world: dict[tuple, np.ndarray] = {}  # (tag id, size) → world corners
         self._history: deque = deque(maxlen=2)  # (stamp, camera xyz, θ_head) of the last solutions
+        self.gate = GateStats()
+        self._pending: tuple[HeadPose, PosePrior] | None = None  # a fix held back, and the prediction it met
 
     def _candidates(self, detections: list[Detection]) -> list[tuple[Detection, Marker]]:
         out = []
@@ -191,12 +225,16 @@ class LocalizationEstimator:
         return sol is not None and float(sol.tag_rms_px.max()) <= self.tuning.max_reproj_px
 
     def update(self, detections: list[Detection], pan_angle_at_capture_rad: float, stamp_s: float,
-               head_yaw_prior: tuple[float, float] | None = None, followed_id: int | None = None) -> HeadPose | None:
+               head_yaw_prior: tuple[float, float] | None = None, followed_id: int | None = None,
+               prior: PosePrior | None = None) -> HeadPose | None:
         """New estimate from one frame's detections, or None (no usable marker, a solution that does not fit
-        the corners, or a frame older than the last).
+        the corners, a frame older than the last, or a fix held back by the gate).
 
-        `head_yaw_prior` = (θ_head, σ) in rad at capture time, optional: e.g. the daemon's last head yaw plus
-        the known body bend since. It matters with one marker in view, whose rotation is weakly observed.
+        `prior`: the daemon's prediction of the head at capture (PosePrior). Its yaw is the solver's yaw prior
+        (σ no better than 0.5°): with one or two tags in view the rotation is weakly observed, and the mirror
+        pose and other wrong basins fit the corners as well as the right one; the prior tells them apart. A
+        solution further from the prediction than `fix_gate_chi2` is held back until the next frame agrees.
+        `head_yaw_prior` = (θ_head, σ) in rad at capture time: a yaw prior alone, when there is no prediction.
         `followed_id`: the board the pan follows (PanAim's), reported against when the frame used it.
         """
         if self.intrinsics is None:
@@ -205,9 +243,16 @@ class LocalizationEstimator:
             return None  # out-of-order frame: never move the estimate back in time
         pan = float(pan_angle_at_capture_rad)
         cands = self._candidates(detections)
-        prior = None if head_yaw_prior is None else (wrap_angle(head_yaw_prior[0] + pan), float(head_yaw_prior[1]))
+        if prior is not None:
+            head_yaw_prior = (prior.yaw_rad, math.hypot(prior.sigma_yaw_rad, _PRIOR_YAW_FLOOR_RAD))
+        yaw_prior = None if head_yaw_prior is None else (wrap_angle(head_yaw_prior[0] + pan), float(head_yaw_prior[1]))
         if not cands:
             return None
+        return self._judged(self._solve_checked(cands, yaw_prior, stamp_s, pan, followed_id), prior)
+
+    def _solve_checked(self, cands, prior, stamp_s: float, pan: float, followed_id: int | None):
+        """(solution, its HeadPose) from the candidates, or None: a tag off is left out (three or more tags);
+        a solution that does not fit, leaves the camera's height or tilts it is refused."""
         sol = self._solve(cands, prior, stamp_s, pan)
         if not self._fits(sol):
             if len(cands) < 3:
@@ -230,19 +275,53 @@ class LocalizationEstimator:
         rows = sorted(((d, m, wrap_angle(m.beta_rad - psi)) for d, m in cands),
                       key=lambda r: (-r[0].area_px, abs(r[2]), r[0].id))
         reported = next((r for r in rows if r[1].id == followed_id), rows[0])
-        self.last_solution = sol
-        return self._pose(reported, sol, psi, pan, rows, stamp_s)
+        return sol, self._pose(reported, sol, psi, pan, rows, stamp_s)
 
     def _pose(self, reported, sol, psi, pan, rows, stamp_s) -> HeadPose:
         """The HeadPose of a solution, reported against the row `reported` (θ_ac, distance of that marker)."""
         _, marker, th = reported
         cam = sol.camera_xyz_m
         xy = head_position_world_m(cam, psi, self.geometry.camera_ahead_of_pan_axis_m)
-        self._history.append((float(stamp_s), sol.camera_xyz_m, wrap_angle(psi - pan)))
-        self.last = HeadPose(float(xy[0]), float(xy[1]), wrap_angle(psi - pan), marker.id, float(stamp_s), th,
-                             float(np.linalg.norm(marker.position_m - cam)), float(cam[2]), sol.reproj_rms_px,
-                             tuple(r[0].id for r in rows), sol.yaw_sigma_rad, sol.xy_sigma_m)
-        return self.last
+        return HeadPose(float(xy[0]), float(xy[1]), wrap_angle(psi - pan), marker.id, float(stamp_s), th,
+                        float(np.linalg.norm(marker.position_m - cam)), float(cam[2]), sol.reproj_rms_px,
+                        tuple(r[0].id for r in rows), sol.yaw_sigma_rad, sol.xy_sigma_m)
+
+    # ------------------------------------------------------------------------------------------ the gate
+    def _judged(self, solved, prior: PosePrior | None) -> HeadPose | None:
+        """The solution through the gate: accepted (it becomes the estimator's last, its tracking start), or
+        held back (None: nothing of it is kept but the pose, for the next frame to confirm)."""
+        if solved is None:
+            return None
+        sol, pose = solved
+        if not self._passes(pose, prior):
+            return None
+        self.gate.accepted += 1
+        self.last_solution, self.last = sol, pose
+        self._history.append((pose.stamp_s, sol.camera_xyz_m, pose.yaw_rad))
+        return pose
+
+    def _passes(self, pose: HeadPose, prior: PosePrior | None) -> bool:
+        """Within the gate of the prediction; or, held back before, agreeing with the fix held back (both moved
+        as the prediction moved between them): a second frame confirms what the prediction did not expect."""
+        gate = self.tuning.fix_gate_chi2
+        if prior is None or gate <= 0.0:
+            return True
+        chi2 = _chi2(pose, (prior.x_m, prior.y_m, prior.yaw_rad), prior.sigma_xy_m, prior.sigma_yaw_rad)
+        self.gate.last_chi2 = chi2
+        pending, self._pending = self._pending, None
+        if chi2 <= gate:
+            return True
+        if pending is not None and 0.0 < pose.stamp_s - pending[0].stamp_s <= _CONFIRM_WITHIN_S:
+            held, was = pending
+            moved = (held.x_m + prior.x_m - was.x_m, held.y_m + prior.y_m - was.y_m,
+                     held.yaw_rad + prior.yaw_rad - was.yaw_rad)  # the held fix carried as the prediction moved
+            if _chi2(pose, moved, math.hypot(_fix_sigmas(held)[0], _CONFIRM_MOTION_M),
+                     math.hypot(_fix_sigmas(held)[1], _CONFIRM_MOTION_RAD)) <= gate:
+                self.gate.confirmed += 1
+                return True
+        self._pending = (pose, prior)
+        self.gate.held_back += 1
+        return False
 
     def expected_corners_px(self, min_side_px: float = 12.0, slack_px: float = 0.0, stamp_s: float | None = None,
                             pan_rad: float | None = None) -> dict[int, np.ndarray]:
@@ -291,3 +370,16 @@ class LocalizationEstimator:
         self.last = None
         self.last_solution = None
         self._history.clear()
+        self._pending = None
+
+
+def _fix_sigmas(pose: HeadPose) -> tuple[float, float]:
+    return max(pose.xy_sigma_m, _FIX_XY_SIGMA_FLOOR_M), max(pose.yaw_sigma_rad, _FIX_YAW_SIGMA_FLOOR_RAD)
+
+
+def _chi2(pose: HeadPose, expected: tuple[float, float, float], sigma_xy_m: float, sigma_yaw_rad: float) -> float:
+    """(pose − expected)² over the expected's and the pose's own variances: x, y (isotropic) and yaw."""
+    fix_xy, fix_yaw = _fix_sigmas(pose)
+    var_xy, var_yaw = sigma_xy_m ** 2 + fix_xy ** 2, sigma_yaw_rad ** 2 + fix_yaw ** 2
+    d2 = (pose.x_m - expected[0]) ** 2 + (pose.y_m - expected[1]) ** 2
+    return d2 / var_xy + wrap_angle(pose.yaw_rad - expected[2]) ** 2 / var_yaw

@@ -14,7 +14,15 @@ from __future__ import annotations
 import math
 
 from .detector import TagDetector
-from .estimator import DEFAULT_TUNING, EstimatorTuning, HeadGeometry, HeadPose, LocalizationEstimator
+from .estimator import (
+    DEFAULT_TUNING,
+    EstimatorTuning,
+    GateStats,
+    HeadGeometry,
+    HeadPose,
+    LocalizationEstimator,
+    PosePrior,
+)
 from .intrinsics import CameraIntrinsics, load_intrinsics
 from .marker_map import MarkerMap, load_marker_map
 from .pan_aim import PanAim
@@ -37,9 +45,10 @@ class Localizer:
         self.last_detections: list = []  # every tag found in the last frame (Detection)
 
     def update(self, frame, pan_angle_at_capture_rad: float,
-               head_yaw_prior: tuple[float, float] | None = None) -> HeadPose | None:
-        """Head pose from this frame, or None. `head_yaw_prior` = (θ_head, σ) rad at capture, optional: only
-        worth passing if good to well under a degree (docs/localization.md)."""
+               head_yaw_prior: tuple[float, float] | None = None, prior: PosePrior | None = None) -> HeadPose | None:
+        """Head pose from this frame, or None. `prior`: the daemon's prediction of the head at the frame's
+        exposure (the solver's yaw prior and the fix gate, estimator.py); `head_yaw_prior` = (θ_head, σ) rad at
+        capture, a yaw prior alone: only worth passing if good to well under a degree (docs/localization.md)."""
         gray = frame.image  # grey or BGR: the detector turns only the crops it searches grey
         size = self.marker_map.tag_size_m
         pan = float(pan_angle_at_capture_rad)
@@ -56,13 +65,18 @@ class Localizer:
         self._ids = [d.id for d in dets]
         self.pan.on_frame(frame.stamp_s, self._ids)
         fix = self.estimator.update(dets, pan_angle_at_capture_rad, frame.stamp_s, head_yaw_prior,
-                                    followed_id=self.pan.followed_id)
+                                    followed_id=self.pan.followed_id, prior=prior)
         if fix is not None:
             self.pan.on_fix(fix.marker_ids, (fix.x_m, fix.y_m), fix.yaw_rad, fix.stamp_s)
         return fix
 
     def last_detection_ids(self) -> list[int]:
         return self._ids
+
+    @property
+    def gate(self) -> GateStats:
+        """How the fix gate has judged the solutions so far (the estimator's)."""
+        return self.estimator.gate
 
     def close(self) -> None:
         self.detector.close()
