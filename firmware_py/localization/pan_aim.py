@@ -33,6 +33,9 @@ from .marker_map import Marker, MarkerMap
 AIMS = ("marker", "square")
 HANDOVER_HOLD_S = 1.5  # a board just handed over to is kept this long (on the injected clock) if the pan reaches it
 RECENT_SEEN_S = 1.5  # a board in an image this recently is preferred when handing over (after those in it now)
+REFUSE_S = 3.0  # a board given up on is not chosen again for this long (unless it shows it is back, below)
+LAST_RESORT_OBLIQUENESS_RAD = math.radians(25.0)  # when no board passes the rules: one this much more oblique
+#                                                   (the detector decodes a tag to ~75° off its normal)
 LOOK_SIGMAS = 3.0  # the look sweep covers the board's predicted bearing ± this many σ …
 LOOK_MIN_RAD, LOOK_MAX_RAD = 0.15, 0.5  # … and at least / at most this (the image is ±0.48 rad wide)
 DRIFT_TAU_S = 1.0  # the aim's drift (which way a lost board went) is its command rate smoothed over this: the
@@ -78,7 +81,9 @@ class PanAim:
         self._fixed_s: dict[int, float] = {}  # id → when it was last used in an accepted fix
         self._last_fix_s = -math.inf
         self._handed: tuple[float, int] | None = None  # (when, to which board) the last hand-over
-        self._refused_until: dict[int, float] = {}  # boards given up on: not chosen again before then
+        # boards given up on: id → (until when, lifted by a sighting: True for one that did not appear, False for
+        # one that was seen but gave no fix, which only an accepted fix lifts)
+        self._refused: dict[int, tuple[float, bool]] = {}
         self._look: tuple[float, list[int]] | None = None  # (start, boards) of the look sweep in progress
         self.followed_id: int | None = None
         self.last_cmd_rad: float | None = None
@@ -95,9 +100,11 @@ class PanAim:
 
     # ------------------------------------------------------------------------------------ the decisions
     def on_frame(self, stamp_s: float, detected_ids: Collection[int]) -> None:
-        """The tags in a frame exposed at stamp_s: those boards are in the image."""
+        """The tags in a frame exposed at stamp_s: those boards are in the image (and no longer given up on)."""
         for i in detected_ids:
             self._seen_s[i] = stamp_s
+            if self._refused.get(i, (0.0, False))[1]:
+                del self._refused[i]
 
     def on_fix(self, used_ids: Sequence[int], head_xy_m: Sequence[float], head_yaw_rad: float,
                stamp_s: float | None = None) -> None:
@@ -110,7 +117,7 @@ class PanAim:
             self._last_fix_s = stamp_s
             for m in used:
                 self._fixed_s[m.id] = stamp_s
-                self._refused_until.pop(m.id, None)  # it gives fixes again
+                self._refused.pop(m.id, None)  # it gives fixes again
         if self.aim == "marker":
             if self.followed_id is None:  # the first fix: the visible board seen most face-on
                 here = np.asarray(head_xy_m, dtype=float)
@@ -207,11 +214,12 @@ class PanAim:
         self._aimed = (t_s, angle_rad)
 
     # -------------------------------------------------------------------------------------- the hand-over
-    def _feasible(self, m: Marker, here: np.ndarray, head_yaw_rad: float, slack_rad: float = 0.0) -> bool:
+    def _feasible(self, m: Marker, here: np.ndarray, head_yaw_rad: float, slack_rad: float = 0.0,
+                  oblique_rad: float = 0.0) -> bool:
         pan = wrap_angle(self.aim_yaw(m, here) - head_yaw_rad)
         return (float(np.hypot(*(self.board_centre(m) - here))) <= self.max_range_m
                 and abs(pan) <= min(self.reach_rad + slack_rad, self.limit_rad)
-                and self.obliqueness(m, here) <= self.max_obliqueness_rad + slack_rad)
+                and self.obliqueness(m, here) <= self.max_obliqueness_rad + slack_rad + oblique_rad)
 
     def _handover(self, t_s: float, head_xy_m: Sequence[float], head_yaw_rad: float, seen: set[int]) -> int:
         """The board the pan should look at: the current one while it is seen within max_obliqueness of
@@ -223,9 +231,14 @@ class PanAim:
         current = self.marker_map.get(self.followed_id)
         if current is not None and self._keeps(t_s, current, here, head_yaw_rad):
             return current.id
-        if current is not None and self._failing(t_s, current.id):  # given up on: not taken again at once
-            self._refused_until[current.id] = t_s + self.board_drop_after_s
-        options = self._candidates(t_s, here, head_yaw_rad)
+        failing = current is not None and self._failing(t_s, current.id)
+        if failing:  # given up on: not taken again at once
+            self._refuse(t_s, current)
+        options = self._candidates(t_s, here, head_yaw_rad, seen)
+        if not options and current is not None and not failing and self._feasible(
+                current, here, head_yaw_rad, _CURRENT_SLACK_RAD, LAST_RESORT_OBLIQUENESS_RAD):
+            return current.id  # a last resort already: kept while nothing better comes
+        options = options or self._candidates(t_s, here, head_yaw_rad, seen, LAST_RESORT_OBLIQUENESS_RAD)
         if not options:
             return self.followed_id
         best = min(options, key=self._rank(t_s, here, head_yaw_rad, seen))
@@ -246,19 +259,42 @@ class PanAim:
 
     def _failing(self, t_s: float, marker_id: int) -> bool:
         """The followed board gives the pan nothing to go on: handed over to and not in an image within
-        handover_appear_s; or no accepted fix from it for board_drop_after_s (counted from the hand-over at the
-        earliest) while it is in the image or other boards give fixes (all blind: the look sweep's business)."""
-        handed_s = self._handed[0] if self._handed is not None and self._handed[1] == marker_id else -math.inf
-        if self._seen_s.get(marker_id, -math.inf) < handed_s and t_s - handed_s > self.handover_appear_s:
-            return True
-        since_fix = t_s - max(self._fixed_s.get(marker_id, -math.inf), handed_s)
+        handover_appear_s; or no accepted fix from it for board_drop_after_s (for a board handed over to,
+        counted from the end of its time to appear) while it is in the image or other boards give fixes (all
+        blind: the look sweep's business)."""
+        handed_s = self._handed_at(marker_id)
+        if self._seen_s.get(marker_id, -math.inf) < handed_s:
+            return t_s - handed_s > self.handover_appear_s
+        since_fix = t_s - max(self._fixed_s.get(marker_id, -math.inf), handed_s + self.handover_appear_s)
         busy = (t_s - self._seen_s.get(marker_id, -math.inf) <= self.board_drop_after_s
                 or t_s - self._last_fix_s <= self.board_drop_after_s)
         return since_fix > self.board_drop_after_s and busy
 
-    def _candidates(self, t_s: float, here: np.ndarray, head_yaw_rad: float) -> list[Marker]:
-        return [m for m in self.marker_map.markers.values() if self._feasible(m, here, head_yaw_rad)
-                and t_s >= self._refused_until.get(m.id, -math.inf) and m.id != self.followed_id]
+    def _refuse(self, t_s: float, current: Marker) -> None:
+        unseen = self._seen_s.get(current.id, -math.inf) < self._handed_at(current.id)
+        for m in self._same_board(current):  # its other tags are as hidden as it is
+            self._refused[m.id] = (t_s + REFUSE_S, unseen)
+
+    def _handed_at(self, marker_id: int) -> float:
+        """When the pan was handed over to this board (−inf: it was not the last hand-over's board)."""
+        return self._handed[0] if self._handed is not None and self._handed[1] == marker_id else -math.inf
+
+    def _candidates(self, t_s: float, here: np.ndarray, head_yaw_rad: float, seen: Collection[int] = (),
+                    oblique_rad: float = 0.0) -> list[Marker]:
+        """The boards the pan may turn to: feasible (one in an image in the last RECENT_SEEN_S: with the
+        current board's slack; `oblique_rad` more off its normal as a last resort), not the current one, not
+        given up on."""
+        def allowed(m: Marker) -> bool:
+            refused = t_s < self._refused.get(m.id, (-math.inf, False))[0]
+            recent = m.id in seen or t_s - self._seen_s.get(m.id, -math.inf) <= RECENT_SEEN_S
+            slack = _CURRENT_SLACK_RAD if recent else 0.0
+            return (m.id != self.followed_id and not refused
+                    and self._feasible(m, here, head_yaw_rad, slack, oblique_rad))
+        return [m for m in self.marker_map.markers.values() if allowed(m)]
+
+    def _same_board(self, marker: Marker) -> list[Marker]:
+        c = self.board_centre(marker)
+        return [m for m in self.marker_map.markers.values() if np.allclose(self.board_centre(m), c)]
 
     def _rank(self, t_s: float, here: np.ndarray, head_yaw_rad: float, seen: Collection[int]):
         """A board already in the image first, then one seen in the last RECENT_SEEN_S (the board just left:
@@ -296,5 +332,5 @@ class PanAim:
         self.followed_id = None
         self.last_cmd_rad = None
         self._drift_rad_s, self._aimed, self._hold_until_s, self._sweep_from = 0.0, None, -math.inf, None
-        self._seen_s, self._fixed_s, self._refused_until = {}, {}, {}
+        self._seen_s, self._fixed_s, self._refused = {}, {}, {}
         self._last_fix_s, self._handed, self._look = -math.inf, None, None
