@@ -155,8 +155,8 @@ def freeze_figures(rows, windows) -> list[dict]:
     out = []
     for t0, t1 in windows:
         sel = (t >= t0) & (t < t1)
-        ts, followed, anyv = t[sel], [r[12] for r in np.array(rows, dtype=object)[sel]], \
-            [r[11] for r in np.array(rows, dtype=object)[sel]]
+        picked = [r for r, keep in zip(rows, sel) if keep]
+        ts, followed, anyv = t[sel], [r[11] for r in picked], [r[10] for r in picked]
         lost_f = next((ts[i] - t0 for i, v in enumerate(followed) if not v), t1 - t0)
         lost_a = next((ts[i] - t0 for i, v in enumerate(anyv) if not v), t1 - t0)
         out.append({"t_s": t0, "followed_in_view_s": round(float(lost_f), 3), "any_in_view_s": round(float(lost_a), 3)})

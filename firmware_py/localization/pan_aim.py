@@ -263,7 +263,7 @@ class PanAim:
         counted from the end of its time to appear) while it is in the image or other boards give fixes (all
         blind: the look sweep's business)."""
         handed_s = self._handed_at(marker_id)
-        if self._seen_s.get(marker_id, -math.inf) < handed_s:
+        if self._seen_s.get(marker_id, -math.inf) <= handed_s:  # (seen as the pan turned to it: before it)
             return t_s - handed_s > self.handover_appear_s
         since_fix = t_s - max(self._fixed_s.get(marker_id, -math.inf), handed_s + self.handover_appear_s)
         busy = (t_s - self._seen_s.get(marker_id, -math.inf) <= self.board_drop_after_s
@@ -271,7 +271,7 @@ class PanAim:
         return since_fix > self.board_drop_after_s and busy
 
     def _refuse(self, t_s: float, current: Marker) -> None:
-        unseen = self._seen_s.get(current.id, -math.inf) < self._handed_at(current.id)
+        unseen = self._seen_s.get(current.id, -math.inf) <= self._handed_at(current.id)
         for m in self._same_board(current):  # its other tags are as hidden as it is
             self._refused[m.id] = (t_s + REFUSE_S, unseen)
 
