@@ -101,7 +101,7 @@ def test_the_gyro_gives_the_yaw_and_its_bias_is_learnt_from_the_fixes(kind):
     rate, bias = 0.2, math.radians(0.6)
     est = HeadEstimator(yaw_filter=kind)
     fixes = {round(k * 0.1, 2): None for k in range(101)}
-    for t in range(0, 501):
+    for t in range(501):
         t_s = round(t * TICK_S, 2)
         est.advance(t_s, gyro_of(rate, bias)(t_s) if t > 0 else ())
         if t_s in fixes and t_s <= 8.0:
@@ -116,7 +116,7 @@ def test_the_gyro_gives_the_yaw_and_its_bias_is_learnt_from_the_fixes(kind):
 def test_the_head_turn_is_the_gyros_less_the_pan():
     """The camera turns with the pan: a pan slewing at 3 rad/s on a still head leaves the head's yaw alone."""
     est = HeadEstimator()
-    pan = lambda t: 3.0 * t  # noqa: E731
+    pan = lambda t: 3.0 * t
     est.advance(0.0)
     est.add_fix(fix(0.0, 0.0, 0.5, 0.0))
     for k in range(1, 20):
