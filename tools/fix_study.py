@@ -32,6 +32,7 @@ import numpy as np
 
 from firmware_py.angles import wrap_angle
 from firmware_py.config import load_config, with_changes
+from firmware_py.devices.maestro import joint_bus as maestro_bus
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 AGES_S = (0.25, 0.5, 1.0, 2.0)
@@ -163,7 +164,25 @@ def freeze_figures(rows, windows) -> list[dict]:
     return out
 
 
+def patient_links(cfg):
+    """Lock-step: the twins answer in simulated time, but a loaded machine can hold a pty write or reply past
+    the drivers' wall-clock timeouts (seen here at a load average of 18 on 2 cores: the joint bus "lost" for
+    0.1 s, RECOVER, 2 s of straightening); the study raises them, so it measures the localisation, not the
+    load. Real-time runs (the soak) keep the robot's."""
+    if not getattr(maestro_bus.MaestroJointBus.__init__, "patient", False):
+        _init = maestro_bus.MaestroJointBus.__init__
+
+        def init(self, *args, **kwargs):
+            kwargs.setdefault("write_timeout_s", 2.0)
+            _init(self, *args, **kwargs)
+        init.patient = True
+        maestro_bus.MaestroJointBus.__init__ = init
+    return with_changes(cfg, {"devices.pan.timeout_s": 2.0, "devices.joints.timeout_s": 2.0}, "fix_study")
+
+
 def run_one(cfg, realtime: bool = False, windows=()) -> dict:
+    if not realtime:
+        cfg = patient_links(cfg)
     h = Harness(cfg, DEFAULT_CONFIG, None, False, sys.stderr, realtime=realtime)
     watch = Watch(h)
     run = h.run(on_tick=watch)
@@ -176,6 +195,7 @@ def run_one(cfg, realtime: bool = False, windows=()) -> dict:
            "localization_error_mean_m": s["localization_error_mean_m"],
            "marker_visible_frac": s["marker_visible_frac"], "reached_target": s.get("reached_target"),
            "time_to_target_s": s.get("time_to_target_s"), "wall_s": run.wall_s,
+           "recoveries": s["daemon"]["recoveries"], "gyro": getattr(run.daemon.head, "has_gyro", False),
            "fix_fresh_frac": float(np.mean([r[7] <= watch.slow_s for r in fresh])) if fresh else None,
            **stop_figures(run.daemon, watch.rows), **fix_figures(watch, run.daemon),
            "predict_err": predict_figures(watch.rows)}
