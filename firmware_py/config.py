@@ -84,6 +84,9 @@ class LocalizationCfg:
     worker: str = _f(choices=("thread", "inline"), default="thread")
     worker_cpus: list[int] = _f(0, 1023, default=[])  # the cores the worker may use ([]: any); see loop_cpus
     detector_threads: int = _f(1, 16, default=1)  # pupil-apriltags' own threads (nthreads), on the worker's cores
+    # the camera's gyro in the head estimate (firmware_py/daemon/head_track.py): kalman | complementary | off
+    # (ignored); a camera without an IMU gives no samples and the yaw comes from the gait model either way
+    gyro_filter: str = _f(choices=("kalman", "complementary", "off"), default="kalman")
     estimator: EstimatorTuning = field(default_factory=EstimatorTuning)  # the pose solver's and pan aim's tuning
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from firmware_py.localization.estimator import GateStats, PosePrior
 from firmware_py.localization.localizer import Localizer, Located
 from firmware_py.localization.worker import Job
 from sim_harness.compute_costs import CostModel
@@ -48,19 +49,25 @@ class LockstepWorker:
     def last_detection_ids(self) -> list[int]:
         return self.localizer.last_detection_ids()
 
+    @property
+    def gate(self) -> GateStats:
+        """The fix gate's counts (the localiser's estimator, on the worker's side: read them as a summary)."""
+        return self.localizer.gate
+
     def start(self) -> None:
         self.localizer.warm_up()
 
     def close(self) -> None:
         self.localizer.close()
 
-    def exchange(self, frame, pan_angle_at_capture_rad: float | None) -> Located | None:
+    def exchange(self, frame, pan_angle_at_capture_rad: float | None,
+                 prior: PosePrior | None = None) -> Located | None:
         """As LocalizationWorker.exchange: hand the frame over, take the newest result ready by now."""
         now = self.clock_now()
         self.advance(now)  # the harness has done it before the tick; tests without a harness rely on this
         if frame is not None:
             self.handed_over += 1
-            job = Job(frame, float(pan_angle_at_capture_rad), self.pan.followed_id, now)
+            job = Job(frame, float(pan_angle_at_capture_rad), self.pan.followed_id, now, prior)
             if self._running is None:
                 self._running = _Run(job, now)
             else:
@@ -91,7 +98,7 @@ class LockstepWorker:
     def _compute(self, run: _Run) -> None:
         job = run.job
         try:
-            located = self.localizer.locate(job.frame, job.pan_rad, job.followed_id)
+            located = self.localizer.locate(job.frame, job.pan_rad, job.followed_id, prior=job.prior)
         except Exception as exc:  # noqa: BLE001 - the tick that takes it raises it, as the thread's would be
             run.result, run.ready_s = exc, run.start_s
             return

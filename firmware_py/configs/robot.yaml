@@ -34,6 +34,7 @@ localization:
   worker: thread                 # detection and the pose beside the tick (firmware_py/localization/worker.py)
   worker_cpus: [1, 2]            # the worker and the detector's threads: cores 1 and 2 (core 0: interrupts, system)
   detector_threads: 1            # pupil-apriltags' own threads; measured on 2 cores in docs/performance.md
+  gyro_filter: kalman            # the camera's gyro in the head estimate between fixes: kalman | complementary | off
   estimator:                     # the pose solver's and pan aim's tuning (firmware_py/localization/estimator.py)
     switch_margin_deg: 15.0      # keep the current marker while the pan reaches it with this to spare
     min_decision_margin: 0.0     # AprilTag decision margin below which a detection is ignored
@@ -44,6 +45,9 @@ localization:
     edge_margin_px: 3.0          # tags this close to the frame edge (or one code bit) are not used
     max_obliqueness_deg: 45.0    # aim marker: keep the board while it is seen within this of face-on
     max_range_m: 5.0             # aim marker: boards further than this are not aimed at (0.24 m tag: ~30 px)
+    board_drop_after_s: 0.4      # aim marker: a board whose detections give no accepted fix this long is dropped
+    handover_appear_s: 0.6       # aim marker: a board handed over to must appear in the image within this
+    look_sweep_rad_s: 2.0        # a stale fix: the pan looks around where the boards should be, at this rate
 
 pan:
   limit_rad: 2.4435              # ±140°

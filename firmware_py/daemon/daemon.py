@@ -24,7 +24,7 @@ from firmware_py.controllers.base import Controller, ControllerFault
 from firmware_py.daemon.fault_report import FaultReport
 from firmware_py.daemon.fix_rules import FixAge, FixRules
 from firmware_py.daemon.follow import PathFollower
-from firmware_py.daemon.head_track import HeadEstimate, PanHistory, body_bend_rad
+from firmware_py.daemon.head_track import STILL, GaitInput, HeadEstimator, HeadPrediction, PanHistory
 from firmware_py.daemon.links import Devices, supervise
 from firmware_py.daemon.seams import Clock, EventLog, Localizer, Notifier, TelemetrySink
 from firmware_py.daemon.stages import Stage
@@ -33,11 +33,11 @@ from firmware_py.daemon.states import ACT_ON_ENTRY, TERMINAL, Go, State, StateMa
 from firmware_py.daemon.summary import daemon_summary, tick_record
 from firmware_py.daemon.timing import OverrunWatch, TickPacer, TickTimes
 from firmware_py.devices.base import DeviceError
-from firmware_py.localization.estimator import HeadPose
+from firmware_py.localization.estimator import HeadPose, PosePrior
 from firmware_py.localization.localizer import Located
 from firmware_py.paths import PathState
 
-__all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord", "body_bend_rad"]
+__all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord"]
 
 # The one dispatch: each state's handler, a Daemon method below in this order. Each returns the next state (a Go,
 # with its reason) or None to stay; FOLLOW, GOAL, FAULT and SAFE also run on the tick they are entered.
@@ -83,7 +83,9 @@ class Daemon:
         self.report = FaultReport(recorder, log, lambda: (self.tick_index, self.sm.state.value))
         self.links = supervise(cfg, devices, self.report)
         self.overrun = OverrunWatch(cfg.recovery.overrun_fault_after_s)
-        self.head, self.pan_history = HeadEstimate(), PanHistory()
+        self.head, self.pan_history = HeadEstimator(yaw_filter=cfg.localization.gyro_filter), PanHistory()
+        self.use_gyro = cfg.localization.gyro_filter != "off"
+        self.gait_cmd: GaitInput = STILL  # what the gait commands on this tick (the head estimator's input)
         self.joint_cmd, self.pan_cmd_rad = np.zeros(self.gait.n_joints), 0.0
         self.pan_meas_rad: float | None = None
         self.fix_rules = FixRules(cfg.localization, self.report)
@@ -171,7 +173,9 @@ class Daemon:
             self._go(t, Go.to_safe(self.stop_requested, 0))
             return
         self._sense(t)
+        self.gait_cmd = STILL  # joints straight, unless FOLLOW's gait says otherwise
         self._go(t, self._dispatch(t))
+        self.head.command(t, self.gait_cmd)
         if self.sm.state is not State.SAFE:  # SAFE sent its pose to the drivers itself
             self._go(t, self._actuate(t))
 
@@ -214,8 +218,11 @@ class Daemon:
         return None
 
     def _follow(self, t: float) -> Go | None:
+        """FOLLOW, in the sub-mode the fix's age gives (fix_rules.FixAge): FRESH, the pan on the board; AGEING,
+        the gait slowed and the pan looking where the boards should be (PanAim.look); LOST, stop and search."""
         age_s = self.head.age_s(t)
-        if self.fix_rules.judge(t, age_s) is FixAge.LOST:
+        fix_age = self.fix_rules.judge(t, age_s)
+        if fix_age is FixAge.LOST:
             self.joint_cmd = np.zeros(self.gait.n_joints)
             return Go(State.ACQUIRE, f"no marker fix for {age_s:.2f} s: stopped, searching")
         if self.follower.policy_due(self.tick_index):
@@ -223,8 +230,13 @@ class Daemon:
             if reached is not None:
                 return reached
         self.stage = Stage.GAIT
-        self.joint_cmd = self.follower.joint_command(t, self.fix_rules.amplitude_scale(age_s))
-        self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
+        scale = self.fix_rules.amplitude_scale(age_s)
+        self.joint_cmd = self.follower.joint_command(t, scale)
+        self.gait_cmd = self.follower.gait_input(t, scale)
+        if fix_age is FixAge.AGEING:
+            self._look_for_boards(t)
+        else:
+            self._point_pan_at_marker(t)  # a feed-forward of the bend just commanded
         return None
 
     def _recover(self, t: float) -> Go | None:
@@ -263,10 +275,13 @@ class Daemon:
         frame = self.links.frames.screen(t, self.dev.camera.read_latest(0.0))
         self.stage = Stage.PAN_READ
         self.pan_meas_rad = self.pan_history.add_reading(t, self.links.pan.read_angle(t), self.pan_cmd_rad)
+        self.head.advance(t, self.dev.camera.read_gyro() if self.use_gyro else (), self.pan_history.at)
         self.frame_id = frame.frame_id if frame is not None else None
         self.stats.frames += frame is not None
-        self.stage = Stage.LOCALISATION  # with the pan when the frame was exposed
-        located = self.loc.exchange(frame, None if frame is None else self.pan_history.at(frame.stamp_s))
+        self.stage = Stage.LOCALISATION
+        # the pan when the frame was exposed; the prediction then (the solver's yaw prior, the fix gate)
+        located = self.loc.exchange(frame, None if frame is None else self.pan_history.at(frame.stamp_s),
+                                    None if frame is None else self._prior_at(frame.stamp_s))
         self.located = located
         if located is not None:
             self._take(t, located)
@@ -282,7 +297,11 @@ class Daemon:
         if located.fix is not None:
             self.stats.fixes += 1
             self.new_fix = True
-            self.head.add_fix(located.fix, self.joint_cmd)
+            self.head.add_fix(located.fix)
+
+    def _prior_at(self, stamp_s: float) -> PosePrior | None:
+        pose = self.head.pose_at(stamp_s)
+        return None if pose is None else PosePrior(pose.x_m, pose.y_m, pose.yaw_rad, pose.sigma_xy_m, pose.sigma_yaw_rad)
 
     def _policy_step(self, t: float) -> Go | None:
         """The path task moved on to the head; GOAL if the target is reached, else the controller's step."""
@@ -292,7 +311,7 @@ class Daemon:
         ps = self.follower.advance(here)
         if self.follower.goal_reached(here):
             return Go(State.GOAL, f"target reached (d_e = {ps.d_e_m:.3f} m)", exit_code=0)
-        head_yaw = self.head.yaw_rad(self.joint_cmd)  # the estimate, carried since the fix
+        head_yaw = self.head.pose_at(t).yaw_rad  # the estimate, carried since the fix
         self.stage = Stage.CONTROLLER
         self.follower.act(t, self.controller, head_yaw, self.joint_cmd)
         return None
@@ -300,9 +319,16 @@ class Daemon:
     def _point_pan_at_marker(self, t: float) -> None:
         """The pan's owner decides, from the head estimate now and what the camera last saw."""
         self.stage = Stage.PAN_AIM
-        if self.fix is not None:
-            self.pan_cmd_rad = self.loc.pan.command(t, self.head.yaw_rad(self.joint_cmd), self.head_xy(t),
-                                                    self.loc.last_detection_ids(), self.fix.marker_ids)
+        pose = self.head.pose_at(t)
+        if pose is not None:
+            self.pan_cmd_rad = self.loc.pan.command(t, pose.yaw_rad, pose.xy, self.loc.last_detection_ids(),
+                                                    self.fix.marker_ids)
+
+    def _look_for_boards(self, t: float) -> None:
+        """A stale fix: the pan sweeps around the boards' predicted bearings, within the prediction's σ."""
+        self.stage = Stage.PAN_AIM
+        pose = self.head.pose_at(t)
+        self.pan_cmd_rad = self.loc.pan.look(t, pose.yaw_rad, pose.xy, pose.sigma_xy_m, pose.sigma_yaw_rad)
 
     def _actuate(self, t: float) -> Go | None:
         """This tick's joint targets (the servos hold their last pulse while the bus is lost) and pan goal;
@@ -372,7 +398,12 @@ class Daemon:
 
     def head_xy(self, t: float) -> np.ndarray | None:
         """The daemon's best estimate of the head position at time t (None before the first fix)."""
-        return self.head.xy(t)
+        pose = self.head.pose_at(t)
+        return None if pose is None else pose.xy
+
+    def head_pose(self, t: float) -> HeadPrediction | None:
+        """The daemon's best estimate of the head at time t, its age and σ (None before the first fix)."""
+        return self.head.pose_at(t)
 
     def _on_transition(self, tr: Transition) -> None:
         self.rec.event({"t_s": tr.t_s, "tick": self.tick_index, "event": "state_transition",

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
     from firmware_py.devices.base import Frame
-    from firmware_py.localization.estimator import HeadPose
+    from firmware_py.localization.estimator import GateStats, HeadPose, PosePrior
     from firmware_py.localization.localizer import Located
     from firmware_py.localization.pan_aim import PanAim
 
@@ -66,8 +66,12 @@ class Localizer(Protocol):
 
     def start(self) -> None: ...  # before the first tick: the worker's thread, the detector warmed up
 
-    def exchange(self, frame: Frame | None, pan_angle_at_capture_rad: float | None) -> Located | None: ...
+    def exchange(self, frame: Frame | None, pan_angle_at_capture_rad: float | None,
+                 prior: PosePrior | None = None) -> Located | None: ...
 
     def last_detection_ids(self) -> list[int]: ...
+
+    @property
+    def gate(self) -> GateStats: ...
 
     def close(self) -> None: ...

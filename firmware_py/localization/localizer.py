@@ -25,7 +25,15 @@ import numpy as np
 from firmware_py.compute_scale import ComputeStretch, spin_releasing_gil
 
 from .detector import Detection, DetectWork, TagDetector
-from .estimator import DEFAULT_TUNING, EstimatorTuning, HeadGeometry, HeadPose, LocalizationEstimator
+from .estimator import (
+    DEFAULT_TUNING,
+    EstimatorTuning,
+    GateStats,
+    HeadGeometry,
+    HeadPose,
+    LocalizationEstimator,
+    PosePrior,
+)
 from .intrinsics import CameraIntrinsics, load_intrinsics
 from .marker_map import MarkerMap, load_marker_map
 from .pan_aim import PanAim
@@ -61,7 +69,9 @@ class Localizer:
         self.detector = TagDetector(family=marker_map.tag_family, quad_decimate=decimate, nthreads=detector_threads)
         self.estimator = LocalizationEstimator(marker_map, geometry, tuning=tuning, intrinsics=intrinsics)
         self.pan = PanAim(marker_map, pan_limit_rad, math.radians(tuning.switch_margin_deg), aim,
-                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m)
+                          math.radians(tuning.max_obliqueness_deg), tuning.max_range_m,
+                          board_drop_after_s=tuning.board_drop_after_s, handover_appear_s=tuning.handover_appear_s,
+                          look_sweep_rad_s=tuning.look_sweep_rad_s)
         self._ids: list[int] = []
         self.last_detections: list = []  # every tag found in the last frame the loop took (Detection)
         self.located_frames = 0  # results the loop took
@@ -71,22 +81,28 @@ class Localizer:
         self.warm_up()
 
     def update(self, frame, pan_angle_at_capture_rad: float,
-               head_yaw_prior: tuple[float, float] | None = None) -> HeadPose | None:
-        """Head pose from this frame, or None, at once (tools and tests). `head_yaw_prior` = (θ_head, σ) rad at
-        capture, optional: only worth passing if good to well under a degree (docs/localization.md)."""
-        return self.take(self.locate(frame, pan_angle_at_capture_rad, self.pan.followed_id, head_yaw_prior)).fix
+               head_yaw_prior: tuple[float, float] | None = None, prior: PosePrior | None = None) -> HeadPose | None:
+        """Head pose from this frame, or None, at once (tools and tests). `prior`: the daemon's prediction of the
+        head at the frame's exposure (the solver's yaw prior and the fix gate, estimator.py); `head_yaw_prior` =
+        (θ_head, σ) rad at capture, a yaw prior alone: only worth passing if good to well under a degree
+        (docs/localization.md)."""
+        return self.take(self.locate(frame, pan_angle_at_capture_rad, self.pan.followed_id, head_yaw_prior,
+                                     prior=prior)).fix
 
-    def exchange(self, frame, pan_angle_at_capture_rad: float | None) -> Located | None:
+    def exchange(self, frame, pan_angle_at_capture_rad: float | None,
+                 prior: PosePrior | None = None) -> Located | None:
         """The loop's call (`localization.worker: inline`): this frame located now; None without a frame."""
         if frame is None:
             return None
-        return self.take(self.locate(frame, float(pan_angle_at_capture_rad), self.pan.followed_id))
+        return self.take(self.locate(frame, float(pan_angle_at_capture_rad), self.pan.followed_id, prior=prior))
 
     def locate(self, frame, pan_angle_at_capture_rad: float, followed_id: int | None,
-               head_yaw_prior: tuple[float, float] | None = None, stretch: ComputeStretch | None = None) -> Located:
-        """Markers and head pose of one frame, the pan at its exposure and the board the pan followed when it was
-        handed over given; the detector and estimator only. `stretch`: the compute scale (compute_scale.py), each
-        stage stretched as it holds the CPU (detection's C with the GIL released, the rest holding it)."""
+               head_yaw_prior: tuple[float, float] | None = None, stretch: ComputeStretch | None = None,
+               prior: PosePrior | None = None) -> Located:
+        """Markers and head pose of one frame, the pan at its exposure, the board the pan followed when it was
+        handed over and the prediction then (`prior`) given; the detector and estimator only. `stretch`: the
+        compute scale (compute_scale.py), each stage stretched as it holds the CPU (detection's C with the GIL
+        released, the rest holding it)."""
         t0 = time.thread_time()  # the stages' own compute: this thread's CPU time (not waits, not other processes)
         work0 = self.detector.work
         self.detector.work = DetectWork()
@@ -101,7 +117,7 @@ class Localizer:
             stretch.stretch(detect_s - work.c_s)
         t1 = time.thread_time()
         fix = self.estimator.update(dets, pan_angle_at_capture_rad, frame.stamp_s, head_yaw_prior,
-                                    followed_id=followed_id)
+                                    followed_id=followed_id, prior=prior)
         pose_s = time.thread_time() - t1
         if stretch is not None:
             stretch.stretch(pose_s)
@@ -124,9 +140,10 @@ class Localizer:
         self.last_detections = located.detections
         self._ids = [d.id for d in located.detections]
         self.located_frames += 1
+        self.pan.on_frame(located.frame.stamp_s, self._ids)
         fix = located.fix
         if fix is not None:
-            self.pan.on_fix(fix.marker_ids, (fix.x_m, fix.y_m), fix.yaw_rad)
+            self.pan.on_fix(fix.marker_ids, (fix.x_m, fix.y_m), fix.yaw_rad, fix.stamp_s)
         return located
 
     def warm_up(self) -> None:
@@ -154,6 +171,11 @@ class Localizer:
     def last_detection_ids(self) -> list[int]:
         """The ids of the last result the loop took."""
         return self._ids
+
+    @property
+    def gate(self) -> GateStats:
+        """How the fix gate has judged the solutions so far (the estimator's)."""
+        return self.estimator.gate
 
     def close(self) -> None:
         self.detector.close()

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 from firmware_py.compute_scale import ComputeStretch
 
+from .estimator import GateStats, PosePrior
 from .localizer import Localizer, Located
 
 START_TIMEOUT_S = 30.0  # the warm-up (a synthetic full scan and solve) takes well under a second
@@ -45,6 +46,7 @@ class Job:
     pan_rad: float  # the pan at the frame's exposure (the loop's pan history)
     followed_id: int | None  # the board the pan followed when the frame was handed over
     handed_over_s: float  # on the injected clock
+    prior: PosePrior | None = None  # the loop's prediction of the head at the exposure (the fix gate)
 
 
 def place_thread(cpus: Sequence[int]) -> str:
@@ -90,6 +92,11 @@ class LocalizationWorker:
     def last_detection_ids(self) -> list[int]:
         return self.localizer.last_detection_ids()
 
+    @property
+    def gate(self) -> GateStats:
+        """The fix gate's counts (the localiser's estimator, on the worker's side: read them as a summary)."""
+        return self.localizer.gate
+
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> None:
         """Start the thread; returns once it is placed and warmed up (raises what the warm-up raised)."""
@@ -115,7 +122,8 @@ class LocalizationWorker:
         self.localizer.close()
 
     # --------------------------------------------------------------------------------------- the loop's side
-    def exchange(self, frame, pan_angle_at_capture_rad: float | None) -> Located | None:
+    def exchange(self, frame, pan_angle_at_capture_rad: float | None,
+                 prior: PosePrior | None = None) -> Located | None:
         """Hand this frame over (None: no new frame) and take the newest result finished since the last call
         (None: none). Never waits for the worker; raises the error a result carries."""
         if self._thread is None:
@@ -124,7 +132,7 @@ class LocalizationWorker:
             if frame is not None:
                 self.handed_over += 1
                 self.dropped_stale += self._job is not None
-                self._job = Job(frame, float(pan_angle_at_capture_rad), self.pan.followed_id, self.clock_now())
+                self._job = Job(frame, float(pan_angle_at_capture_rad), self.pan.followed_id, self.clock_now(), prior)
                 self._cond.notify()
             done, self._done = self._done, []
         if not done:
@@ -155,7 +163,7 @@ class LocalizationWorker:
                 job, self._job = self._job, None
             try:
                 result: Located | Exception = self.localizer.locate(job.frame, job.pan_rad, job.followed_id,
-                                                                    stretch=self.stretch)
+                                                                    stretch=self.stretch, prior=job.prior)
             except Exception as exc:  # noqa: BLE001 - the loop raises it as a fault of the localisation stage
                 result = exc
             with self._cond:
