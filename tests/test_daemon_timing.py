@@ -106,7 +106,7 @@ class SpyLocalizer:
     def start(self):
         pass
 
-    def exchange(self, frame, pan_rad):
+    def exchange(self, frame, pan_rad, prior=None):
         if frame is not None:
             self.pans.append((frame.stamp_s, pan_rad))
 

@@ -41,13 +41,13 @@ class Gated:
         self.pan, self.asked = inner.pan, []
         self.gate, self.entered = threading.Semaphore(0), threading.Semaphore(0)
 
-    def locate(self, frame, pan, followed_id, head_yaw_prior=None, stretch=None):
+    def locate(self, frame, pan, followed_id, head_yaw_prior=None, stretch=None, prior=None):
         self.asked.append((frame.frame_id, pan, followed_id))
         self.entered.release()
         assert self.gate.acquire(timeout=WAIT_S)
         if frame.frame_id == self.fail_on:
             raise ZeroDivisionError("a bug in the pose solve")
-        return self.inner.locate(frame, pan, followed_id, head_yaw_prior, stretch)
+        return self.inner.locate(frame, pan, followed_id, head_yaw_prior, stretch, prior)
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
