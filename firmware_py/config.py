@@ -92,6 +92,9 @@ class TaskCfg:
     path: str = _f()  # e.g. line:y=0.8, sine:a=0.6,w=2.5,phi=-0.4, circle:r=2.2
     target_distance_m: float = _f(0.1, 1000.0)  # arc length from the start's closest point to the target
     goal_tolerance_m: float = _f(0.0, 5.0)
+    # the goal rule (firmware_py/paths.py): the robot joins the path within this of it, and only path followed
+    # within it counts towards the target distance
+    join_band_m: float = _f(0.02, 2.0, default=0.2)
 
 
 @dataclass(frozen=True, kw_only=True)

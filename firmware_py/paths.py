@@ -5,10 +5,13 @@ Conventions (docs/conventions.md):
 - d_p, the signed distance, is positive when the point lies to the LEFT of the path's direction of travel
   (for a circle: inside it). The closest point, the tangent yaw there and the arc-length coordinate s come
   with it.
-- The target point is the point a given arc length ahead of the start's closest point, and d_e is the
-  along-path distance from the current closest point to it. The paper uses a target with x* ∈ [4, 5] m and
-  "the distance to the endpoint"; a circle's x never reaches 4 m and a Euclidean distance would reward
-  cutting across curves, so we measure along the path (identical to the paper's x* for lines).
+- The goal rule (TrackerBatch, one for the daemon, the environments and the evaluation): the target is a
+  given length of path *followed*, counted from where the robot joins the path (|d_p| within the config's
+  `task.join_band_m`), and d_e is what of it is still to follow. Progress accrues only while the head stays
+  within the band, so a closed path is followed, never cut across, and a start where the closest point is
+  ambiguous (a circle's centre) counts from the join. The paper uses a target with x* ∈ [4, 5] m and "the
+  distance to the endpoint"; a circle's x never reaches 4 m and a Euclidean distance would reward cutting
+  across curves, so we measure along the path (identical to the paper's x* for a line followed from x = 0).
 """
 from __future__ import annotations
 
@@ -284,9 +287,9 @@ class PathState:
     """Everything the observation, the reward, the LOS law and the metrics need about one position."""
 
     d_p_m: float
-    d_e_m: float  # along-path distance to the target point (negative once past it)
+    d_e_m: float  # path still to follow to the target: target distance − progress (negative once past it)
     s_m: float
-    progress_m: float  # s − s at the start
+    progress_m: float  # arc length followed within the join band since the join (0 before it)
     closest_xy: np.ndarray
     tangent_yaw_rad: float
 
@@ -402,45 +405,87 @@ class TrackState:
                          float(self.progress_m[i]), self.closest_xy[i].copy(), float(self.tangent_yaw_rad[i]))
 
 
-class TrackerBatch:
-    """Follows N robots along their own paths: keeps s continuous (circles) and knows each target point.
-    `PathTracker` is this for one robot."""
+DEFAULT_JOIN_BAND_M = 0.2  # the config's task.join_band_m when a caller gives none (docs/conventions.md)
 
-    def __init__(self, n: int):
+
+class TrackerBatch:
+    """Follows N robots along their own paths: keeps s continuous (circles) and applies THE goal rule (the
+    daemon, the environments and the evaluation all use this class):
+
+    - a robot *joins* its path at the first sample with |d_p| ≤ `join_band_m`; s_join is s there;
+    - progress accrues only from the increments of s between two consecutive samples that are both within
+      the band (signed: backwards along the path counts against it), so driving across a circle, cutting a
+      chord or a bend, or approaching from afar adds nothing;
+    - d_e = target distance − progress: the along-path distance still to be followed (the whole target
+      distance before the join);
+    - the end point is the path point at s_end = s_join + target distance + whatever stretch of s went by
+      outside the band after the join (what was cut must still be followed), i.e. s_end − s = d_e;
+    - reached: joined, d_e ≤ the goal tolerance, and the head within join_band + tolerance of the end point.
+
+    For a start on the path (within the band) this is the old rule: s_join is the start's s."""
+
+    def __init__(self, n: int, join_band_m: float = DEFAULT_JOIN_BAND_M):
         self.paths = PathBatch(n)
-        self.s_start_m, self.s_target_m = np.zeros(n), np.zeros(n)
-        self.target_xy = np.zeros((n, 2))
+        self.join_band_m = float(join_band_m)
+        self.s_start_m, self.target_distance_m = np.zeros(n), np.zeros(n)
+        self.joined = np.zeros(n, dtype=bool)
+        self.s_join_m = np.full(n, np.nan)
+        self.progress_m = np.zeros(n)
         self._s_prev = np.full(n, np.nan)
+        self._in_band_prev = np.zeros(n, dtype=bool)
+
+    @property
+    def s_target_m(self) -> np.ndarray:
+        """s of the end point: s_join + target distance + the stretch passed outside the band (before the
+        join: measured from the start's closest point, provisional)."""
+        return self._s_end_m()
+
+    def _s_end_m(self, s_m: np.ndarray | None = None) -> np.ndarray:
+        s = self._s_prev if s_m is None else s_m
+        s = np.where(np.isnan(s), self.s_start_m, s)
+        return np.where(self.joined, s + self.target_distance_m - self.progress_m, self.s_start_m + self.target_distance_m)
+
+    @property
+    def target_xy(self) -> np.ndarray:
+        """The end point of every robot [N, 2] (provisional before the join)."""
+        return self.paths.points_at(self._s_end_m())[0]
 
     def reset(self, i: int, path: Path, start_xy, target_distance_m: float) -> None:
-        """Slot i starts on `path` at start_xy, its target `target_distance_m` of arc length ahead."""
+        """Slot i starts on `path` at start_xy, its target `target_distance_m` of followed path ahead of where
+        it joins the path."""
         self.paths.set(i, path)
         rows = np.array([i])
-        s0 = self.paths.project(np.asarray(start_xy, dtype=float)[None, :], None, rows)[2][0]
-        self.s_start_m[i], self.s_target_m[i] = s0, s0 + float(target_distance_m)
-        self.target_xy[i] = self.paths.points_at(self.s_target_m[rows], rows)[0][0]
-        self._s_prev[i] = np.nan
+        self.s_start_m[i] = self.paths.project(np.asarray(start_xy, dtype=float)[None, :], None, rows)[2][0]
+        self.target_distance_m[i] = float(target_distance_m)
+        self.joined[i], self.s_join_m[i], self.progress_m[i] = False, np.nan, 0.0
+        self._s_prev[i], self._in_band_prev[i] = np.nan, False
 
     def update(self, xy: np.ndarray) -> TrackState:
         closest, yaw, s, d_p = self.paths.project(xy, self._s_prev)
-        self._s_prev = s
-        return TrackState(d_p, self.s_target_m - s, s, s - self.s_start_m, closest, yaw)
+        in_band = np.abs(d_p) <= self.join_band_m
+        followed = in_band & self._in_band_prev & ~np.isnan(self._s_prev)
+        self.progress_m = self.progress_m + np.where(followed, s - np.nan_to_num(self._s_prev), 0.0)
+        joins = in_band & ~self.joined
+        self.s_join_m = np.where(joins, s, self.s_join_m)
+        self.joined = self.joined | in_band
+        self._s_prev, self._in_band_prev = s, in_band
+        return TrackState(d_p, self.target_distance_m - self.progress_m, s, self.progress_m.copy(), closest, yaw)
 
-    def reached(self, xy: np.ndarray, d_e_m: np.ndarray, tolerance_m: float, radius_m: float = 0.5) -> np.ndarray:
-        """At the target: no further along the path than `tolerance_m` from it, and really near it. The
-        second test guards against a jump of s (a head near a circle's centre, where every direction is
-        'closest') passing for arrival."""
-        near = np.hypot(*(np.asarray(xy, dtype=float) - self.target_xy).T) <= max(radius_m, tolerance_m)
-        return (d_e_m <= tolerance_m) & near
+    def reached(self, xy: np.ndarray, d_e_m: np.ndarray, tolerance_m: float) -> np.ndarray:
+        """At the target: joined, no further along the path than `tolerance_m` from the end point, and near it
+        (the second test guards against any jump of s passing for arrival)."""
+        end_xy = self.target_xy
+        near = np.hypot(*(np.asarray(xy, dtype=float) - end_xy).T) <= self.join_band_m + tolerance_m
+        return self.joined & (np.asarray(d_e_m) <= tolerance_m) & near
 
 
 class PathTracker:
     """Follows one robot along one path (the daemon, the harness, evaluation): TrackerBatch of one."""
 
-    def __init__(self, path: Path, target_distance_m: float):
+    def __init__(self, path: Path, target_distance_m: float, join_band_m: float = DEFAULT_JOIN_BAND_M):
         self.path = path
         self.target_distance_m = float(target_distance_m)
-        self._batch = TrackerBatch(1)
+        self._batch = TrackerBatch(1, join_band_m)
         self._batch.reset(0, path, [0.0, 0.0], target_distance_m)
 
     @property
@@ -450,6 +495,11 @@ class PathTracker:
     @property
     def s_target_m(self) -> float:
         return float(self._batch.s_target_m[0])
+
+    @property
+    def s_join_m(self) -> float | None:
+        """s where the robot joined the path (None before)."""
+        return float(self._batch.s_join_m[0]) if self._batch.joined[0] else None
 
     @property
     def target_xy(self) -> np.ndarray:
@@ -462,5 +512,5 @@ class PathTracker:
     def update(self, xy) -> PathState:
         return self._batch.update(_as_points(xy)).of(0)
 
-    def reached(self, xy, state: PathState, tolerance_m: float, radius_m: float = 0.5) -> bool:
-        return bool(self._batch.reached(_as_points(xy), np.array([state.d_e_m]), tolerance_m, radius_m)[0])
+    def reached(self, xy, state: PathState, tolerance_m: float) -> bool:
+        return bool(self._batch.reached(_as_points(xy), np.array([state.d_e_m]), tolerance_m)[0])

@@ -357,7 +357,8 @@ def harness_summary(cfg: Config, truth: Truth, daemon_summary: dict) -> dict:
     figures = run_summary(truth.t_s, truth.xy, truth.head_cmd_rad, parse_path(cfg.task.path),
                           cfg.task.target_distance_m, est_xy=truth.est_xy,
                           reached_target=daemon_summary["final_state"] == State.GOAL.value,
-                          pan_rad=truth.pan_rad, marker_seen=[v for v in truth.marker_visible if v is not None])
+                          pan_rad=truth.pan_rad, marker_seen=[v for v in truth.marker_visible if v is not None],
+                          join_band_m=cfg.task.join_band_m)
     return {
         "path": cfg.task.path,
         "controller": cfg.controller.kind,

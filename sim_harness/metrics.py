@@ -9,7 +9,8 @@ path tracker over a head trajectory.
 - head_swing_p95_rad: 95th percentile of |φ¹(t+1) − φ¹(t)| over policy steps;
 - reached_target, time_to_target_s: whether and when the run ended at its target point;
 - speed_along_path_m_s: progress along the path (arc length) per second, up to the target when reached;
-- progress_m: arc length along the path from the start to the last sample;
+- progress_m: arc length followed along the path (within the join band, from where the robot joined it) up to
+  the last sample: the goal rule's progress (firmware_py.paths.TrackerBatch);
 - localization_error_*: |estimate − truth| of the head over the samples that have an estimate;
 - pan_abs_max_rad, marker_visible_frac: the largest |pan angle|, the fraction of frames with a marker seen.
 """
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_py.paths import Path, PathTracker
+from firmware_py.paths import DEFAULT_JOIN_BAND_M, Path, PathTracker
 
 BAND_M = 0.10
 HOLD_S = 5.0
@@ -104,11 +105,12 @@ class PathTrack:
     target_xy: np.ndarray
 
 
-def track_path(path: Path, target_distance_m: float, head_xy) -> PathTrack:
+def track_path(path: Path, target_distance_m: float, head_xy, join_band_m: float = DEFAULT_JOIN_BAND_M) -> PathTrack:
     """Replay the path tracker over head_xy ((N, 2), N ≥ 1), measured from its first point: the task starts
-    where the robot stands when it starts following, as in the daemon and the environment."""
+    where the robot stands when it starts following, as in the daemon and the environment, and progress
+    counts from where it joins the path (the goal rule, firmware_py.paths.TrackerBatch)."""
     xy = np.asarray(head_xy, dtype=float).reshape(-1, 2)
-    tracker = PathTracker(path, target_distance_m)
+    tracker = PathTracker(path, target_distance_m, join_band_m)
     tracker.reset(xy[0])
     states = [tracker.update(p) for p in xy]
     return PathTrack(np.array([s.d_p_m for s in states]), np.array([s.progress_m for s in states]),
@@ -117,13 +119,13 @@ def track_path(path: Path, target_distance_m: float, head_xy) -> PathTrack:
 
 def run_summary(t_s, head_xy, head_cmd_rad, path: Path | None = None, target_distance_m: float | None = None, *,
                 track: PathTrack | None = None, est_xy=None, reached_target: bool | None = None,
-                pan_rad=None, marker_seen=None) -> dict:
+                pan_rad=None, marker_seen=None, join_band_m: float = DEFAULT_JOIN_BAND_M) -> dict:
     """The summary figures of one run (module docstring) from its series: t_s and head_xy (true head, per
     sample), head_cmd_rad (φ¹ at each policy step), the path and target distance (or their `track`, already
     replayed over head_xy), and optionally est_xy (the estimate at each sample, None where there is none),
     reached_target, pan_rad (per sample) and marker_seen (per camera frame: a marker was detected)."""
     if track is None and len(head_xy):
-        track = track_path(path, target_distance_m, head_xy)
+        track = track_path(path, target_distance_m, head_xy, join_band_m)
     # no head position at all (a robot run without a single fix): the tracking figures are None
     d_p, progress = (track.d_p_m, track.progress_m) if track is not None else (np.zeros(0), np.zeros(0))
     out = tracking_figures(t_s, d_p, head_cmd_rad, progress_m=progress, reached_target=reached_target)

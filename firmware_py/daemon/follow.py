@@ -15,7 +15,7 @@ class PathFollower:
     def __init__(self, cfg: Config):
         self.cfg, self.gait = cfg, cfg.gait
         self.ticks_per_policy = cfg.ticks_per_policy_step
-        self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m)
+        self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m, cfg.task.join_band_m)
         self.started = False  # the task starts where the robot first knows where it is
         self.output = ControlOutput(gait_offset_rad=0.0)
         self.path_state: PathState | None = None

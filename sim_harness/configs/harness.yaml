@@ -58,6 +58,7 @@ task:
   path: "line:y=0"
   target_distance_m: 5.0         # arc length from the start's closest point to the target point
   goal_tolerance_m: 0.10
+  join_band_m: 0.2               # joined within this of the path; only path followed within it counts (docs/conventions.md)
 
 observation:
   d_e_clip_m: 5.0

@@ -81,7 +81,7 @@ class SnakeBatch:
         self.steps = np.zeros(n, dtype=int)
         self.joint_cmd = np.zeros((n, self.gait.n_joints))
         self.pose = np.zeros((n, 3))
-        self.tracker = TrackerBatch(n)
+        self.tracker = TrackerBatch(n, cfg.task.join_band_m)
         self.track = None
         self.tasks: list[Task | None] = [None] * n
         self.perturbable = perturbable
@@ -93,7 +93,7 @@ class SnakeBatch:
             self.models = [copy.copy(self.model) for _ in range(n)]
             self.nominal = perturb.NominalPhysics.of(self.model)
             self.sensing = SensedHeadPose(n, self.tick_s, np.random.default_rng([seed, 0x5E75]))
-            self.est_tracker = TrackerBatch(n)
+            self.est_tracker = TrackerBatch(n, cfg.task.join_band_m)
             self._zero_rng = np.random.default_rng([seed, 0x2E50])
 
     def close(self) -> None:
@@ -149,7 +149,7 @@ class SnakeBatch:
                             nstep=self._ctrl.shape[1], state=self._states, sensordata=self._sensors)
         self.state[:] = self._states[:, -1]
         self.pose = sim.head_poses_from_qpos(self.model, self.idx, self.state[:, 1:1 + self.model.nq])
-        head_before, d_e_before = self.joint_cmd[:, 0].copy(), self.track.d_e_m
+        head_before, d_e_before, s_before = self.joint_cmd[:, 0].copy(), self.track.d_e_m, self.track.s_m
         self.joint_cmd = commands[:, -1].copy()
         self.t_s += self.step_s
         self.steps += 1
@@ -158,7 +158,7 @@ class SnakeBatch:
             self._sense(commands)
         reached = self.tracker.reached(self.pose[:, :2], track.d_e_m, self.cfg.task.goal_tolerance_m)
         terms = reward_terms_batch(self.reward_params, track.d_p_m, d_e_before, track.d_e_m, head_before,
-                                   self.joint_cmd[:, 0], self.step_s, reached)
+                                   self.joint_cmd[:, 0], self.step_s, reached, along_path_m=track.s_m - s_before)
         lost = np.abs(track.d_p_m) > self.cfg.sim.off_track_m
         truncated = (self.steps >= self.max_steps) & ~(reached | lost)
         info = self.info()
