@@ -207,6 +207,9 @@ class SimCfg:
     start: str = _f(choices=("paper", "around_path"), default="paper")
     start_offset_m: list[float] = _f(default=[-2.0, 2.0])
     start_heading_rad: list[float] = _f(default=[-3.1416, 3.1416])
+    # the camera's boards in training (firmware_py/localization/board_view.py): episodes start where a board is
+    # keepable, and end (a failure, as the daemon stops) after localization.fix_stop_after_s without one
+    boards_in_view: bool = _f(default=True)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)  # per-episode perturbations
 
 

@@ -127,6 +127,7 @@ sim:                             # training episodes (paper section 3.1 ranges)
   start: around_path             # up to 2 m off the path, any heading (paper: (0, 0) heading +x)
   start_offset_m: [-2.0, 2.0]
   start_heading_rad: [-3.1416, 3.1416]
+  boards_in_view: true           # start where a board is keepable; end the episode after fix_stop_after_s without one
   randomization:                 # per-episode perturbations for training (sim_harness/perturb.py); off = nominal
     enabled: false
     lateral_friction: [0.5, 1.5]   # × sideways wheel friction μ 1.0

@@ -25,6 +25,8 @@ from mujoco import rollout
 
 from firmware_py.config import Config
 from firmware_py.gait import clip_joint_angles, gait_angles_batch, mean_link_yaw, start_ramp
+from firmware_py.localization.board_view import BoardGeometry, BoardView, board_view
+from firmware_py.localization.marker_map import load_marker_map
 from firmware_py.observation import PREVIEW_M, build_observations, layout
 from firmware_py.paths import TrackerBatch, parse_path
 from firmware_py.reward import RewardParams, reward_terms_batch
@@ -37,7 +39,8 @@ CAMERA_KNOBS = ("camera_latency_s", "camera_fps", "pose_noise_m")
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # what rollout takes and returns: time, qpos, qvel, act, …
 INFO_KEYS = ("d_p_m", "d_e_m", "progress_m", "head_x_m", "head_y_m", "head_yaw_rad", "t_s",
-             "r_p", "r_e", "p_h", "r_target", "reward", "is_success")
+             "board_margin_rad", "board_visible", "r_p", "r_e", "p_h", "r_target", "reward", "is_success",
+             "boards_lost")
 
 
 @dataclass
@@ -82,6 +85,9 @@ class SnakeBatch:
         self.joint_cmd = np.zeros((n, self.gait.n_joints))
         self.pose = np.zeros((n, 3))
         self.tracker = TrackerBatch(n, cfg.task.join_band_m)
+        self.boards = BoardGeometry.of(load_marker_map(cfg.localization.marker_map_file))
+        self.board_margin_rad = np.zeros(n)
+        self.blind_s = np.zeros(n)  # how long no board has been keepable (the daemon stops after fix_stop_after_s)
         self.track = None
         self.tasks: list[Task | None] = [None] * n
         self.perturbable = perturbable
@@ -121,6 +127,8 @@ class SnakeBatch:
         self.t_s[i], self.steps[i] = 0.0, 0
         self.joint_cmd[i] = 0.0
         self.pose[i] = sim.head_pose(self.scratch, self.idx)
+        self.board_margin_rad[i] = self.view(self.pose[i:i + 1]).margin_rad[0]
+        self.blind_s[i] = 0.0
         path = parse_path(task.path_spec)
         self.tracker.reset(i, path, self.pose[i, :2], task.target_distance_m)
         self.track = self.tracker.update(self.pose[:, :2])
@@ -157,14 +165,34 @@ class SnakeBatch:
         if self.perturbable:
             self._sense(commands)
         reached = self.tracker.reached(self.pose[:, :2], track.d_e_m, self.cfg.task.goal_tolerance_m)
+        boards_lost = self._boards_lost()
         terms = reward_terms_batch(self.reward_params, track.d_p_m, d_e_before, track.d_e_m, head_before,
                                    self.joint_cmd[:, 0], self.step_s, reached, along_path_m=track.s_m - s_before)
-        lost = np.abs(track.d_p_m) > self.cfg.sim.off_track_m
+        lost = (np.abs(track.d_p_m) > self.cfg.sim.off_track_m) | boards_lost
         truncated = (self.steps >= self.max_steps) & ~(reached | lost)
         info = self.info()
         info.update(terms)
         info["is_success"] = reached
+        info["boards_lost"] = boards_lost
         return StepResult(self.observe(), terms["reward"], reached | lost, truncated, info)
+
+    def view(self, pose: np.ndarray) -> BoardView:
+        """The boards the camera could keep from head poses [K, 3] (the pan's aim rule, its limit, the
+        estimator's range and obliqueness)."""
+        est = self.cfg.localization.estimator
+        return board_view(self.boards, pose[:, :2], pose[:, 2], self.cfg.pan.limit_rad, est.max_range_m,
+                          np.radians(est.max_obliqueness_deg))
+
+    def start_in_view(self, start) -> bool:
+        """A board is keepable from this start pose (x, y, yaw): the daemon needs a fix to start following."""
+        return bool(self.view(np.asarray(start, dtype=float).reshape(1, 3)).visible[0])
+
+    def _boards_lost(self) -> np.ndarray:
+        """[N] bool: no board keepable for longer than localization.fix_stop_after_s (where the daemon stops),
+        when sim.boards_in_view is on."""
+        self.board_margin_rad = self.view(self.pose).margin_rad
+        self.blind_s = np.where(self.board_margin_rad >= 0.0, 0.0, self.blind_s + self.step_s)
+        return self.cfg.sim.boards_in_view & (self.blind_s > self.cfg.localization.fix_stop_after_s + 1e-9)
 
     def _sense(self, commands: np.ndarray) -> None:
         """The daemon's estimate after this step: the sensing model fed the true pose at every tick's end,
@@ -195,7 +223,8 @@ class SnakeBatch:
         tr = self.track
         return {"d_p_m": tr.d_p_m.copy(), "d_e_m": tr.d_e_m.copy(), "progress_m": tr.progress_m.copy(),
                 "head_x_m": self.pose[:, 0].copy(), "head_y_m": self.pose[:, 1].copy(),
-                "head_yaw_rad": self.pose[:, 2].copy(), "t_s": self.t_s.copy()}
+                "head_yaw_rad": self.pose[:, 2].copy(), "t_s": self.t_s.copy(),
+                "board_margin_rad": self.board_margin_rad.copy(), "board_visible": self.board_margin_rad >= 0.0}
 
     def load_into(self, i: int, data: mujoco.MjData) -> None:
         """Snake i's state into an MjData (for rendering or inspection)."""

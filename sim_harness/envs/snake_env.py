@@ -9,9 +9,11 @@ is the simulator's ground truth.
 - end-to-end:   action = the eight joint angles in radians, Box(−joint_limit, +joint_limit, (8,)).
 
 An episode starts at rest on a path drawn from the paper's ranges (sim_harness/envs/tasks.py; or
-options["path"], options["start"], options["target_distance_m"]). It terminates when the target is reached
-(d_e ≤ goal tolerance) or the head strays more than `sim.off_track_m` from the path, and is truncated after
-`sim.episode_max_s`. This is `SnakeBatch` of one (sim_harness/envs/batch.py): the batched training env steps
+options["path"], options["start"], options["target_distance_m"]). A drawn start is one where a board is
+keepable (firmware_py/localization/board_view.py; `sim.boards_in_view`). It terminates when the target is
+reached (the goal rule, firmware_py/paths.py), when the head strays more than `sim.off_track_m` from the path,
+or when no board has been keepable for `localization.fix_stop_after_s` (the daemon stops there; info
+`boards_lost`), and is truncated after `sim.episode_max_s`. This is `SnakeBatch` of one (sim_harness/envs/batch.py): the batched training env steps
 the same code for N snakes.
 """
 from __future__ import annotations
@@ -103,7 +105,8 @@ class SnakeEnv(gym.Env):
         if seed is not None and self.batch.perturbable:  # the camera's phase and noise follow the seed too
             self.batch.sensing.rng = np.random.default_rng([seed, 0x5E75])
         options = options or {}
-        drawn = sample_task(self.np_random, self.cfg.sim, self.path_kinds, options.get("path"))
+        drawn = sample_task(self.np_random, self.cfg.sim, self.path_kinds, options.get("path"),
+                            self.batch.start_in_view if self.cfg.sim.boards_in_view else None)
         task = task_from_options(drawn, options)
         self.batch.reset(0, task, self.perturb or None)
         return self.batch.observe()[0], self._info()

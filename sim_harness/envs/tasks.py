@@ -6,6 +6,9 @@ Starts (`sim.start` in the config):
   centre-start circles: 6 ended within 2 steps, 9 more "reached" the target by a jump of s while 0.5-1.5 m
   off the path). A circle starts at (0, −ρ) heading along its tangent ±0.5 rad, the path R − ρ ∈ [−1.5, 1.5]
   m to the left or right as for lines, ρ ≥ 0.5 m.
+- Either way, the training environments keep only starts from which a board is keepable
+  (`sim.boards_in_view`): the daemon does not start following without a fix (a third of the r = 3 m circles'
+  outside starts lie beyond the arena's south wall).
 - `around_path`: every kind starts beside its path point nearest x = 0 (a circle's at (0, −R)), offset
   sideways by `start_offset_m` (+ = left of the direction of travel, as d_p) and
   heading `start_heading_rad` off the tangent there: far off, heading away, heading backwards. A circle keeps
@@ -14,6 +17,7 @@ Starts (`sim.start` in the config):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,8 +69,19 @@ def _paper_start(rng, spec: str) -> tuple[float, float, float]:
     return (0.0, -(r - offset), float(rng.uniform(-0.5, 0.5)))
 
 
-def sample_task(rng: np.random.Generator, sim: SimCfg, kinds=PATH_KINDS, path_spec: str | None = None) -> Task:
-    """A task; with `path_spec` given, only its start and target distance are drawn."""
-    spec = path_spec or sample_path_spec(rng, sim, kinds)
-    start = _around_path_start(rng, sim, spec) if sim.start == "around_path" else _paper_start(rng, spec)
-    return Task(spec, start, float(rng.uniform(*sim.target_distance_m)))
+MAX_START_DRAWS = 50  # starts drawn for one task before its path is given up for another
+
+
+def sample_task(rng: np.random.Generator, sim: SimCfg, kinds=PATH_KINDS, path_spec: str | None = None,
+                accept_start: Callable[[tuple], bool] | None = None) -> Task:
+    """A task; with `path_spec` given, only its start and target distance are drawn. `accept_start` (the
+    training envs: a board is keepable from there) redraws the start until it accepts one, and draws a new
+    path (unless one is given) when none of MAX_START_DRAWS starts is accepted."""
+    while True:
+        spec = path_spec or sample_path_spec(rng, sim, kinds)
+        for _ in range(MAX_START_DRAWS):
+            start = _around_path_start(rng, sim, spec) if sim.start == "around_path" else _paper_start(rng, spec)
+            if accept_start is None or accept_start(start):
+                return Task(spec, start, float(rng.uniform(*sim.target_distance_m)))
+        if path_spec:
+            raise ValueError(f"{path_spec}: no start of sim.start={sim.start!r} has a board in view")

@@ -56,7 +56,8 @@ class BatchedSnakeEnv(VectorEnv):
     def _start(self, i: int) -> None:
         rng = self.rngs[i]
         opts = self._options
-        drawn = sample_task(rng, self.cfg.sim, self.path_kinds, opts.get("path"))
+        drawn = sample_task(rng, self.cfg.sim, self.path_kinds, opts.get("path"),
+                            self.batch.start_in_view if self.cfg.sim.boards_in_view else None)
         knobs = perturb.sample_knobs(rng, self.cfg.sim.randomization) if self.randomize else None
         self.batch.reset(i, Task(opts.get("path", drawn.path_spec), tuple(opts.get("start", drawn.start)),
                                  float(opts.get("target_distance_m", drawn.target_distance_m))), knobs)

@@ -1,0 +1,88 @@
+"""Which boards the pan-mounted camera can keep in view, for N head poses × M boards at once (written once).
+
+The rule is the aim rule of `pan.aim: marker` (docs/localization.md): the pan turns the camera to look at a
+board's centre, so a board is *keepable* from a head pose while
+
+- the pan angle that looks at it, |wrap(bearing(head → board centre) − θ_head)|, is within the pan's reach
+  (the pan limit, less PanAim's switch margin where a caller asks for one);
+- the board is within `max_range_m` of the head;
+- it is seen within `max_obliqueness_rad` of face-on: |wrap(bearing − β)| with β the yaw along which the
+  camera faces the board squarely.
+
+`slack_rad` widens the two angle rules (the hysteresis a board already followed keeps). The daemon's PanAim
+and the training environments use this one function; `margin_rad` says how far inside the rules the best
+board is (negative: none is keepable), a smooth quantity a policy can learn to keep positive.
+
+    geometry = BoardGeometry.of(marker_map)
+    view = board_view(geometry, head_xy [N, 2], head_yaw [N], pan_limit_rad, max_range_m, max_obliqueness_rad)
+    view.visible [N], view.margin_rad [N], view.keepable [N, M]
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .marker_map import MarkerMap
+
+BOARD_RADIUS_M = 0.6  # tags this near each other and facing the same way are one board (looked at between them)
+SAME_FACING_RAD = 0.1
+OUT_OF_RANGE_MARGIN_RAD = -math.pi  # the margin of a board beyond max_range_m: no angle brings it back
+
+
+def _wrap(angle):
+    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
+
+
+@dataclass(frozen=True)
+class BoardGeometry:
+    """One row per marker of the map: the centre of the board it sits on and the board's β."""
+
+    ids: np.ndarray  # [M] marker ids
+    centre_xy_m: np.ndarray  # [M, 2] the board's centre (the mean of its tags)
+    beta_rad: np.ndarray  # [M] yaw along which the camera faces the board squarely
+
+    @classmethod
+    def of(cls, marker_map: MarkerMap) -> BoardGeometry:
+        markers = list(marker_map.markers.values())
+        xy = np.array([m.position_m[:2] for m in markers], dtype=float).reshape(-1, 2)
+        facing = np.array([m.facing_yaw_rad for m in markers], dtype=float)
+        near = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) <= BOARD_RADIUS_M
+        same = np.abs(_wrap(facing[:, None] - facing[None, :])) < SAME_FACING_RAD
+        group = (near & same).astype(float)
+        centres = group @ xy / group.sum(axis=1, keepdims=True)
+        return cls(np.array([m.id for m in markers]), centres, np.array([m.beta_rad for m in markers], dtype=float))
+
+
+@dataclass(frozen=True)
+class BoardView:
+    pan_rad: np.ndarray  # [N, M] the pan angle that looks at each board
+    range_m: np.ndarray  # [N, M]
+    obliqueness_rad: np.ndarray  # [N, M] 0 = face on
+    keepable: np.ndarray  # [N, M] bool: all three rules hold
+    margin_rad: np.ndarray  # [N] the best board's smaller angular slack (negative: no board keepable)
+
+    @property
+    def visible(self) -> np.ndarray:
+        """[N] bool: at least one board keepable."""
+        return self.margin_rad >= 0.0
+
+
+def board_view(geometry: BoardGeometry, head_xy_m, head_yaw_rad, pan_limit_rad: float, max_range_m: float,
+               max_obliqueness_rad: float, switch_margin_rad: float = 0.0, slack_rad: float = 0.0) -> BoardView:
+    """The boards' view from N head poses (head_xy_m [N, 2], head_yaw_rad [N]). The pan reaches
+    min(limit − switch margin + slack, limit): PanAim's rule (a board to hand over to keeps the switch
+    margin to spare; the environments ask with none, what the camera can be turned to at all)."""
+    xy = np.asarray(head_xy_m, dtype=float).reshape(-1, 2)
+    yaw = np.asarray(head_yaw_rad, dtype=float).reshape(-1)
+    delta = geometry.centre_xy_m[None, :, :] - xy[:, None, :]  # [N, M, 2]
+    bearing = np.arctan2(delta[..., 1], delta[..., 0])
+    rng = np.hypot(delta[..., 0], delta[..., 1])
+    pan = _wrap(bearing - yaw[:, None])
+    oblique = np.abs(_wrap(bearing - geometry.beta_rad[None, :]))
+    pan_slack = min(pan_limit_rad - switch_margin_rad + slack_rad, pan_limit_rad) - np.abs(pan)
+    oblique_slack = max_obliqueness_rad + slack_rad - oblique
+    slack = np.where(rng <= max_range_m, np.minimum(pan_slack, oblique_slack), OUT_OF_RANGE_MARGIN_RAD)
+    margin = slack.max(axis=1) if slack.shape[1] else np.full(len(xy), OUT_OF_RANGE_MARGIN_RAD)
+    return BoardView(pan, rng, oblique, slack >= 0.0, margin)
