@@ -100,7 +100,7 @@ class TaskCfg:
 @dataclass(frozen=True, kw_only=True)
 class ObservationCfg:
     d_e_clip_m: float = _f(0.1, 100.0)
-    layout: str = _f(choices=("paper", "heading_preview"), default="paper")  # what the envs train with
+    layout: str = _f(choices=("paper", "heading_preview", "residual_los"), default="paper")  # what the envs train with
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -10,6 +10,11 @@ Two layouts (the model card names the one a policy was trained with; the daemon 
   θ̄ is the mean link yaw (from the head yaw and the joint commands: firmware_py.gait.mean_link_yaw), ψ the
   path's tangent at the closest point, Δψ(L) = ψ(s + L) − ψ(s) the tangent's turn over the next L metres of
   path (0 on a line, L/R on a circle), wrapped to (−π, π].
+- `residual_los`, 15 float32: `heading_preview` plus φ_LOS, the offset the one LOS law
+  (firmware_py/controllers/los.py) chooses from the same estimate this step:
+      [d_p, d_e, sin, cos, Δψ(0.5 m), Δψ(1.0 m), φ_LOS, φ¹_{t−1}, …, φ⁸_{t−1}]
+  The residual policy's graph adds its correction to this feature (φ_o = sat(φ_LOS + ρ·a)), so the daemon and
+  the environments each run their own LineOfSight on what they know and feed it here.
 
 φ_{t−1} are the joint commands most recently sent to the servos when the policy step starts. d_e is clipped
 to `d_e_clip_m` so that a long task (a whole circle) shows the policy the same numbers as training did.
@@ -39,12 +44,23 @@ class Layout:
     def needs_heading(self) -> bool:
         return "sin_heading_err" in self.fields
 
+    @property
+    def needs_los(self) -> bool:
+        return LOS_FIELD in self.fields
+
+    @property
+    def los_index(self) -> int:
+        return self.fields.index(LOS_FIELD)
+
 
 _JOINTS = tuple(f"phi{i}_prev_rad" for i in range(1, 9))
+LOS_FIELD = "los_offset_rad"
+_HEADING_PREVIEW = ("d_p_m", "d_e_m", "sin_heading_err", "cos_heading_err", "turn_ahead_0p5m_rad",
+                    "turn_ahead_1p0m_rad")
 LAYOUTS = {
     "paper": Layout("paper", ("d_p_m", "d_e_m") + _JOINTS),
-    "heading_preview": Layout("heading_preview", ("d_p_m", "d_e_m", "sin_heading_err", "cos_heading_err",
-                                                  "turn_ahead_0p5m_rad", "turn_ahead_1p0m_rad") + _JOINTS),
+    "heading_preview": Layout("heading_preview", _HEADING_PREVIEW + _JOINTS),
+    "residual_los": Layout("residual_los", _HEADING_PREVIEW + (LOS_FIELD,) + _JOINTS),
 }
 DEFAULT_LAYOUT = "paper"
 OBS_SIZE = LAYOUTS["paper"].size  # the paper's layout (kept for old callers)
@@ -67,10 +83,11 @@ def wrap_rad(angle):
 
 
 def build_observations(layout_name: str, d_p_m, d_e_m, prev_joint_cmd_rad, d_e_clip_m: float,
-                       head_yaw_rad=None, tangent_yaw_rad=None, tangent_ahead_rad=None) -> np.ndarray:
+                       head_yaw_rad=None, tangent_yaw_rad=None, tangent_ahead_rad=None,
+                       los_offset_rad=None) -> np.ndarray:
     """Observations [N, size] of N robots: d_p_m, d_e_m, head_yaw_rad, tangent_yaw_rad [N], the joint
-    commands [N, 8], tangent_ahead_rad [N, len(PREVIEW_M)] (the path's tangent at s + PREVIEW_M). The
-    heading inputs are needed only by layouts that use them."""
+    commands [N, 8], tangent_ahead_rad [N, len(PREVIEW_M)] (the path's tangent at s + PREVIEW_M),
+    los_offset_rad [N] (φ_LOS). The heading and LOS inputs are needed only by layouts that use them."""
     lay = layout(layout_name)
     q = np.asarray(prev_joint_cmd_rad, dtype=float)
     n = q.shape[0]
@@ -82,18 +99,20 @@ def build_observations(layout_name: str, d_p_m, d_e_m, prev_joint_cmd_rad, d_e_c
         obs[:, 2] = np.sin(err)
         obs[:, 3] = np.cos(err)
         obs[:, 4:6] = wrap_rad(np.asarray(tangent_ahead_rad, dtype=float) - np.asarray(tangent_yaw_rad)[:, None])
+    if lay.needs_los:
+        obs[:, lay.los_index] = los_offset_rad
     obs[:, lay.size - q.shape[1]:] = q
     return obs
 
 
 def build_observation(d_p_m: float, d_e_m: float, prev_joint_cmd_rad: np.ndarray, d_e_clip_m: float,
                       layout_name: str = DEFAULT_LAYOUT, head_yaw_rad: float = 0.0, tangent_yaw_rad: float = 0.0,
-                      tangent_ahead_rad=(0.0, 0.0)) -> np.ndarray:
+                      tangent_ahead_rad=(0.0, 0.0), los_offset_rad: float = 0.0) -> np.ndarray:
     """One robot's observation (the daemon): `build_observations` for N = 1."""
     return build_observations(layout_name, np.array([d_p_m]), np.array([d_e_m]),
                               np.asarray(prev_joint_cmd_rad, dtype=float)[None, :], d_e_clip_m,
                               np.array([head_yaw_rad]), np.array([tangent_yaw_rad]),
-                              np.asarray(tangent_ahead_rad, dtype=float)[None, :])[0]
+                              np.asarray(tangent_ahead_rad, dtype=float)[None, :], np.array([los_offset_rad]))[0]
 
 
 def tangent_ahead(path, s_m: float) -> np.ndarray:

@@ -5,6 +5,7 @@ geometry, the observation or the reward; the environments (sim_harness.envs) use
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 from dataclasses import dataclass
@@ -31,13 +32,25 @@ class Method:
     mode: str  # SnakeEnv mode: hierarchical | end_to_end
     head_penalty: bool  # p_h in the reward (False = the paper's ablation)
     action_kind: str  # model card action.kind
+    layout: str | None = None  # the observation layout the method needs (None: the config's)
+    residual: bool = False  # PPO's action is the residual on LOS: φ_o = sat(φ_LOS + ρ·a)
 
 
 METHODS = {
     "hierarchical": Method("hierarchical", "hierarchical", True, "gait_offset"),
     "end_to_end": Method("end_to_end", "end_to_end", True, "joint_angles"),
     "hierarchical_no_head_penalty": Method("hierarchical_no_head_penalty", "hierarchical", False, "gait_offset"),
+    "residual_los": Method("residual_los", "hierarchical", True, "gait_offset", layout="residual_los", residual=True),
 }
+DEFAULT_RESIDUAL_AUTHORITY_RAD = 0.2  # ρ: half the gait's offset limit (docs/training.md, the residual)
+
+
+def method_config(method: str, cfg: Config) -> Config:
+    """The config with the observation layout the method needs (residual_los: the one with φ_LOS)."""
+    lay = METHODS[method].layout
+    if lay is None or cfg.observation.layout == lay:
+        return cfg
+    return cfg.replace(observation=dataclasses.replace(cfg.observation, layout=lay))
 
 
 def load_harness_config(path: str | None = None) -> Config:
@@ -127,7 +140,7 @@ def make_env(method: str, cfg: Config | None = None, seed: int = 0, scaled: bool
     The ONNX graph undoes the rescaling, so the shipped policy outputs radians like the environment expects.
     """
     m = METHODS[method]
-    env = SnakeEnv(m.mode, config=cfg or load_harness_config(), head_penalty=m.head_penalty)
+    env = SnakeEnv(m.mode, config=method_config(method, cfg or load_harness_config()), head_penalty=m.head_penalty)
     env = TrainingTasks(env, seed)
     if scaled:
         n = env.action_space.shape[0]
@@ -135,14 +148,16 @@ def make_env(method: str, cfg: Config | None = None, seed: int = 0, scaled: bool
     return env
 
 
-def make_batched_env(method: str, cfg: Config | None = None, n_envs: int = 16, nthread: int | None = None):
+def make_batched_env(method: str, cfg: Config | None = None, n_envs: int = 16, nthread: int | None = None,
+                     residual_authority_rad: float = DEFAULT_RESIDUAL_AUTHORITY_RAD):
     """The training default: N snakes on mujoco.rollout (BatchedSnakeEnv) as an SB3 VecEnv in [−1, 1];
-    every episode's perturbations drawn from sim.randomization when it is enabled."""
+    every episode's perturbations drawn from sim.randomization when it is enabled. For residual_los PPO's
+    action is the residual on LOS with authority `residual_authority_rad`."""
     m = METHODS[method]
-    cfg = cfg or load_harness_config()
+    cfg = method_config(method, cfg or load_harness_config())
     env = BatchedSnakeEnv(n_envs, m.mode, cfg, head_penalty=m.head_penalty, nthread=nthread,
                           randomize=cfg.sim.randomization.enabled)
-    return SB3BatchedEnv(env)
+    return SB3BatchedEnv(env, residual_authority_rad=residual_authority_rad if m.residual else None)
 
 
 def action_limits(method: str, cfg: Config) -> tuple[float, int]:

@@ -10,6 +10,9 @@ and gets radians back:
                         → clip to [−1, 1] → mid + half·a                   (PPO's clip, RescaleAction)
                         → action float32 [N, 1] (φ_o, rad) or [N, 8] (joint angles, rad)
 
+For residual_los the last step is the residual on LOS instead (firmware_py.controllers.residual):
+                        → clip to [−1, 1] → clip(obs[:, k] + ρ·a, low, high)  (k: the layout's φ_LOS)
+
 It is written node by node with onnx.helper (no exporter, no onnxscript), from the same weights that
 `TorchActor` uses; tests/test_policies_export.py checks that onnxruntime and torch agree within 1e-5.
 The model card (firmware_py.controllers.policy_card) goes into the metadata key `model_card` and beside the
@@ -36,11 +39,13 @@ from firmware_py.controllers.policy_card import CARD_FORMAT, CARD_METADATA_KEY, 
 from firmware_py.observation import LAYOUTS, layout
 from policies.cli_checks import InputError, OneLineParser, existing_dir, exits_on_input_error, read_json
 from policies.common import (
+    DEFAULT_RESIDUAL_AUTHORITY_RAD,
     METHODS,
     POLICIES_DIR,
     action_limits,
     git_commit,
     load_harness_config,
+    method_config,
     with_overrides,
 )
 
@@ -59,10 +64,13 @@ class ActorParams:
     action_low: np.ndarray
     action_high: np.ndarray
     tanh_mean: bool = False  # the Gaussian's mean is tanh(last layer)
+    residual_index: int | None = None  # residual_los: the observation column of φ_LOS the output adds to
+    residual_authority_rad: float = 0.0  # ρ
 
 
-def actor_params(model, vecnormalize, low: float, high: float) -> ActorParams:
-    """From an SB3 PPO model (MlpPolicy) and its VecNormalize (None = no normalisation)."""
+def actor_params(model, vecnormalize, low: float, high: float, residual: tuple[int, float] | None = None) -> ActorParams:
+    """From an SB3 PPO model (MlpPolicy) and its VecNormalize (None = no normalisation); residual = (φ_LOS's
+    observation column, ρ) for residual_los."""
     policy = model.policy
     linears = [m for m in policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
     head = policy.action_net  # Linear, or Sequential(Linear, Tanh) for policies.train.BoundedMeanPolicy
@@ -79,8 +87,9 @@ def actor_params(model, vecnormalize, low: float, high: float) -> ActorParams:
     else:
         n_obs = layers[0][0].shape[1]
         mean, std, clip = np.zeros(n_obs, np.float32), np.ones(n_obs, np.float32), float(np.finfo(np.float32).max)
+    index, authority = residual if residual else (None, 0.0)
     return ActorParams(mean, std, clip, layers, np.full(n_act, low, np.float32), np.full(n_act, high, np.float32),
-                       tanh_mean)
+                       tanh_mean, index, float(authority))
 
 
 class TorchActor(torch.nn.Module):
@@ -99,6 +108,9 @@ class TorchActor(torch.nn.Module):
         self.tanh_mean = p.tanh_mean
         self.register_buffer("action_mid", torch.from_numpy((p.action_high + p.action_low) / 2))
         self.register_buffer("action_half", torch.from_numpy((p.action_high - p.action_low) / 2))
+        self.register_buffer("action_low", torch.from_numpy(p.action_low))
+        self.register_buffer("action_high", torch.from_numpy(p.action_high))
+        self.residual_index, self.residual_authority_rad = p.residual_index, p.residual_authority_rad
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = torch.clamp((obs - self.mean) / self.std, -self.clip_obs, self.clip_obs)
@@ -108,6 +120,9 @@ class TorchActor(torch.nn.Module):
         if self.tanh_mean:
             a = torch.tanh(a)
         a = torch.clamp(a, -1.0, 1.0)
+        if self.residual_index is not None:
+            los = obs[:, self.residual_index:self.residual_index + 1]
+            return torch.minimum(torch.maximum(los + self.residual_authority_rad * a, self.action_low), self.action_high)
         return self.action_mid + self.action_half * a
 
 
@@ -133,9 +148,13 @@ def build_graph(p: ActorParams) -> onnx.ModelProto:
         if not last:
             nodes.append(helper.make_node("Tanh", [f"h{i}"], [f"x{i + 1}"]))
             x = f"x{i + 1}"
-    nodes += [helper.make_node("Clip", ["mean_action", "minus_one", "one"], ["unit_action"]),
-              helper.make_node("Mul", ["unit_action", "action_half"], ["half_action"]),
-              helper.make_node("Add", ["half_action", "action_mid"], ["action"])]
+    nodes.append(helper.make_node("Clip", ["mean_action", "minus_one", "one"], ["unit_action"]))
+    if p.residual_index is None:
+        nodes += [helper.make_node("Mul", ["unit_action", "action_half"], ["half_action"]),
+                  helper.make_node("Add", ["half_action", "action_mid"], ["action"])]
+    else:
+        inits += _residual_inits(p)
+        nodes += _residual_nodes()
     n_act = len(p.action_low)
     graph = helper.make_graph(
         nodes, "snake_policy_actor",
@@ -146,6 +165,24 @@ def build_graph(p: ActorParams) -> onnx.ModelProto:
     model.ir_version = IR_VERSION
     onnx.checker.check_model(model)
     return model
+
+
+def _residual_inits(p: ActorParams) -> list:
+    k = p.residual_index
+    return [numpy_helper.from_array(np.array([k], np.int64), "los_start"),
+            numpy_helper.from_array(np.array([k + 1], np.int64), "los_end"),
+            numpy_helper.from_array(np.array([1], np.int64), "los_axis"),
+            numpy_helper.from_array(np.array(p.residual_authority_rad, np.float32), "authority"),
+            numpy_helper.from_array(np.array(p.action_low[0], np.float32), "offset_low"),
+            numpy_helper.from_array(np.array(p.action_high[0], np.float32), "offset_high")]
+
+
+def _residual_nodes() -> list:
+    """φ_o = clip(obs[:, k] + ρ·a, low, high): firmware_py.controllers.residual.residual_offset in the graph."""
+    return [helper.make_node("Slice", ["obs", "los_start", "los_end", "los_axis"], ["los_offset"]),
+            helper.make_node("Mul", ["unit_action", "authority"], ["correction"]),
+            helper.make_node("Add", ["los_offset", "correction"], ["offset_raw"]),
+            helper.make_node("Clip", ["offset_raw", "offset_low", "offset_high"], ["action"])]
 
 
 # -------------------------------------------------------------------------------------------------- model card
@@ -172,7 +209,9 @@ def make_card(method: str, cfg, p: ActorParams, training: dict | None = None) ->
                   "physics_step_s": cfg.rates.physics_step_s},
         "gait": dataclasses.asdict(cfg.gait),
         "action": {"kind": m.action_kind, "size": len(p.action_low), "unit": "rad", "low": low, "high": high,
-                   "in_graph": "clip to [-1, 1], then low + (a + 1) * (high - low) / 2"},
+                   "in_graph": ("clip to [-1, 1], then clip(obs[los_offset_rad] + residual.authority_rad * a, "
+                                "low, high)") if m.residual else "clip to [-1, 1], then low + (a + 1) * (high - low) / 2"},
+        **({"residual": residual_card(cfg, p)} if m.residual else {}),
         "reward": reward,
         "network": {"hidden": [int(w.shape[0]) for w, _ in p.layers[:-1]], "activation": "tanh",
                     "tanh_mean": p.tanh_mean,
@@ -180,6 +219,14 @@ def make_card(method: str, cfg, p: ActorParams, training: dict | None = None) ->
         "training": training or {},
         "evaluation": {},
     }
+
+
+def residual_card(cfg, p: ActorParams) -> dict:
+    """The residual's card fields: ρ, where φ_LOS is in the observation, and the LOS settings it was trained on
+    (the daemon refuses a config whose controller.los differs: firmware_py.controllers.policy_card)."""
+    return {"authority_rad": p.residual_authority_rad, "los_feature": "los_offset_rad",
+            "los_feature_index": p.residual_index, "los": dataclasses.asdict(cfg.controller.los),
+            "law": "phi_o = clip(phi_LOS + authority_rad * a, -offset_limit_rad, offset_limit_rad), a in [-1, 1]"}
 
 
 def write_card(onnx_path: str, card: dict, model: onnx.ModelProto | None = None) -> None:
@@ -204,10 +251,14 @@ def read_card(onnx_path: str) -> dict:
     raise ValueError(f"{onnx_path}: no model card")
 
 
-def export_model(model, vecnormalize, method: str, out_path: str, cfg=None, training: dict | None = None) -> dict:
-    cfg = cfg or load_harness_config()
+def export_model(model, vecnormalize, method: str, out_path: str, cfg=None, training: dict | None = None,
+                 residual_authority_rad: float | None = None) -> dict:
+    cfg = method_config(method, cfg or load_harness_config())
     limit, _ = action_limits(method, cfg)
-    p = actor_params(model, vecnormalize, -limit, limit)
+    residual = None
+    if METHODS[method].residual:
+        residual = (layout(cfg.observation.layout).los_index, residual_authority_rad or DEFAULT_RESIDUAL_AUTHORITY_RAD)
+    p = actor_params(model, vecnormalize, -limit, limit, residual)
     card = make_card(method, cfg, p, training)
     os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)
     write_card(out_path, card, build_graph(p))
@@ -253,7 +304,7 @@ def export_run(run_dir: str, out_path: str) -> dict:
         "steps_per_s": summary.get("steps_per_s"), "wall_s": summary.get("wall_s_total"),
         "episodes": summary.get("episodes"),
     }
-    return export_model(model, vecnormalize, run["method"], out_path, cfg, training)
+    return export_model(model, vecnormalize, run["method"], out_path, cfg, training, run.get("residual_authority_rad"))
 
 
 def _onnx_out(text: str) -> str:

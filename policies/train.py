@@ -3,8 +3,9 @@
     python -m policies.train --method hierarchical --timesteps 1000000 --seed 1
     python -m policies.train --method hierarchical --timesteps 1000000 --seed 1 --resume   # after an interruption
 
-Methods: hierarchical (PPO picks the gait offset φ_o), end_to_end (PPO picks the eight joint angles) and
-hierarchical_no_head_penalty (the paper's ablation: c_h = 0). One run directory (default policies/runs/<method>,
+Methods: hierarchical (PPO picks the gait offset φ_o), end_to_end (PPO picks the eight joint angles),
+hierarchical_no_head_penalty (the paper's ablation: c_h = 0) and residual_los (PPO picks a correction a to the
+LOS law's offset, φ_o = sat(φ_LOS + ρ·a), starting from a = 0: LOS's behaviour). One run directory (default policies/runs/<method>,
 git-ignored) holds everything of a run:
 
     run.json             arguments, hyperparameters, seeds, commit
@@ -48,6 +49,7 @@ from policies.cli_checks import (
     seed_int,
 )
 from policies.common import (
+    DEFAULT_RESIDUAL_AUTHORITY_RAD,
     METHODS,
     RUNS_DIR,
     OverrideError,
@@ -55,6 +57,7 @@ from policies.common import (
     load_harness_config,
     make_batched_env,
     make_env,
+    method_config,
     with_overrides,
 )
 from policies.export import export_run
@@ -126,7 +129,11 @@ def parse_args(argv=None):
     p.add_argument("--log-std-init", type=finite_float, default=LOG_STD_INIT)
     p.add_argument("--unbounded-mean", action="store_true",
                    help="SB3's plain MlpPolicy (mean not squashed) instead of BoundedMeanPolicy")
+    p.add_argument("--residual-authority-rad", type=positive_float, default=DEFAULT_RESIDUAL_AUTHORITY_RAD,
+                   help="residual_los: ρ, the largest correction the policy may add to LOS's offset (rad)")
     args = p.parse_args(argv)
+    if METHODS[args.method].residual and args.vec != "batched":
+        p.error("argument --vec: residual_los trains on the batched env only (it composes φ_LOS + ρ·a there)")
     if args.batch_size < 2:  # SB3 normalises the advantages over each minibatch
         p.error(f"argument --batch-size: expected a whole number ≥ 2, got {args.batch_size}")
     if args.n_steps * args.n_envs < 2:
@@ -311,10 +318,14 @@ def run_config(args, out: str):
     previous = os.path.join(out, "run.json")
     if args.resume and not (args.reward or args.overrides) and os.path.exists(previous):  # the run's own
         args.reward, args.overrides = previous_overrides(previous)
+    if args.resume and os.path.exists(previous):  # a resumed residual keeps its authority
+        recorded = read_json(previous, "the run.json policies.train writes").get("residual_authority_rad")
+        args.residual_authority_rad = recorded or args.residual_authority_rad
     try:
-        return with_overrides(with_reward_overrides(load_harness_config(args.config), args.reward), args.overrides)
+        cfg = with_overrides(with_reward_overrides(load_harness_config(args.config), args.reward), args.overrides)
     except (ConfigError, OverrideError) as exc:
         raise InputError(str(exc)) from None
+    return method_config(args.method, cfg)
 
 
 def make_run_dir(out: str) -> None:
@@ -343,7 +354,8 @@ def resume_point(args, out: str, ckpt_dir: str) -> tuple[str, int] | None:
 def make_vec_env(args, cfg, env_seed: int):
     """args.n_envs snakes, each with its own seed, behind a VecMonitor (which must see the raw rewards)."""
     if args.vec == "batched":
-        venv = make_batched_env(args.method, cfg, args.n_envs, nthread=args.threads)
+        venv = make_batched_env(args.method, cfg, args.n_envs, nthread=args.threads,
+                                residual_authority_rad=args.residual_authority_rad)
     else:
         fns = [lambda rank=rank: make_env(args.method, cfg, seed=env_seed + rank) for rank in range(args.n_envs)]
         venv = SubprocVecEnv(fns) if args.vec == "subproc" and args.n_envs > 1 else DummyVecEnv(fns)
@@ -359,6 +371,11 @@ def new_model(args, venv, hyper: dict):
     policy_class = "MlpPolicy" if args.unbounded_mean else BoundedMeanPolicy
     model = PPO(policy_class, venv, seed=args.seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0,
                 **hyper)
+    if METHODS[args.method].residual:  # the residual starts at zero: training starts from LOS's behaviour
+        last = model.policy.action_net[0] if isinstance(model.policy.action_net, torch.nn.Sequential) \
+            else model.policy.action_net
+        torch.nn.init.zeros_(last.weight)
+        torch.nn.init.zeros_(last.bias)
     return venv, model
 
 
@@ -373,6 +390,7 @@ def describe_run(args, cfg, hyper: dict) -> dict:
         "reward": dataclasses.asdict(cfg.reward), "commit": git_commit(),
         "task_sampler": "sim_harness.envs.tasks.sample_task", "start": cfg.sim.start,
         "observation_layout": cfg.observation.layout, "threads": args.threads,
+        "residual_authority_rad": args.residual_authority_rad if METHODS[args.method].residual else None,
     }
 
 

@@ -2,7 +2,8 @@
 
 What it adds to the Gymnasium vector env: SB3's list of per-env info dicts (with `terminal_observation` and
 `TimeLimit.truncated`), actions in PPO's [−1, 1] scale (the ONNX export undoes it, as RescaleAction did),
-and the choice to treat reaching the target as a time-limit truncation for the learner (`goal_bootstrap`):
+the residual on LOS for method residual_los (`residual_authority_rad`), and the choice to treat reaching the
+target as a time-limit truncation for the learner (`goal_bootstrap`):
 with the paper's reward r_p pays every step on the path, so a terminal target would take the rest of that
 stream away from the state before it, and PPO learned to avoid the target (docs/training.md).
 """
@@ -12,13 +13,17 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from firmware_py.controllers.residual import residual_offset
 from sim_harness.envs.vector_env import BatchedSnakeEnv
 
 
 class SB3BatchedEnv(VecEnv):
-    def __init__(self, env: BatchedSnakeEnv, goal_bootstrap: bool = True):
+    def __init__(self, env: BatchedSnakeEnv, goal_bootstrap: bool = True, residual_authority_rad: float | None = None):
+        """residual_authority_rad: PPO's action a is the residual on LOS, φ_o = sat(φ_LOS + ρ·a) with
+        φ_LOS each snake's observation feature (firmware_py.controllers.residual; method residual_los)."""
         low, high = env.single_action_space.low, env.single_action_space.high
         self.env, self.goal_bootstrap = env, goal_bootstrap
+        self.residual_authority_rad = residual_authority_rad
         self._scale, self._centre = (high - low) / 2.0, (high + low) / 2.0
         unit = gym.spaces.Box(-1.0, 1.0, low.shape, dtype=np.float32)
         super().__init__(env.num_envs, env.single_observation_space, unit)
@@ -36,6 +41,10 @@ class SB3BatchedEnv(VecEnv):
 
     def step_async(self, actions):
         a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+        if self.residual_authority_rad is not None:  # the φ_LOS of the observation PPO just acted on
+            phi = residual_offset(self.env.batch.los_offset, a[:, 0], self.residual_authority_rad, float(self._scale[0]))
+            self._actions = phi[:, None]
+            return
         self._actions = self._centre + self._scale * a
 
     def step_wait(self):

@@ -16,7 +16,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from firmware_py.angles import wrap_angle
+import numpy as np
+
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
 from firmware_py.gait import mean_link_yaw
 from firmware_py.schema import spec
@@ -34,31 +35,59 @@ class LosParams:
     commit_turn_rad: float = spec(1.6, 3.1416, default=2.4)
 
 
+def _wrap(angle):
+    """wrap_angle (to [−π, π)) of an array."""
+    return np.mod(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
+
+
+class LosBatch:
+    """The law for N robots at once, with each robot's state (the previous step for the derivative, the sign of
+    its last turn for the committed turn) in arrays [N]: the environments' form (per-robot state, updated only
+    for the rows asked for). `LineOfSight` is this for one robot."""
+
+    def __init__(self, params: LosParams, n: int):
+        self.params, self.n = params, n
+        self.prev_t_s, self.prev_theta_bar, self.prev_theta_ref = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.has_prev = np.zeros(n, dtype=bool)
+        self.turn_sign = np.zeros(n)  # sign of the last nonzero offset: + left
+
+    def reset(self, rows=None) -> None:
+        rows = slice(None) if rows is None else rows
+        self.has_prev[rows], self.turn_sign[rows] = False, 0.0
+
+    def act(self, rows, t_s, d_p_m, tangent_yaw_rad, head_yaw_rad, joint_cmd_rad) -> np.ndarray:
+        """φ_o [K] of the robots `rows` (an index array, K of them) from their time, path state, head yaw and
+        last joint commands [K, 8]; their state moves on one step."""
+        p, rows = self.params, np.asarray(rows)
+        t = np.asarray(t_s, dtype=float)
+        theta_ref = np.asarray(tangent_yaw_rad, dtype=float) - np.arctan2(np.asarray(d_p_m, dtype=float), p.lookahead_m)
+        theta_bar = np.asarray(mean_link_yaw(np.asarray(head_yaw_rad, dtype=float), np.asarray(joint_cmd_rad)))
+        error = _wrap(theta_bar - theta_ref)
+        dt = t - self.prev_t_s[rows]
+        with_rate = self.has_prev[rows] & (dt > 0)
+        rate = np.where(with_rate, (_wrap(theta_bar - self.prev_theta_bar[rows])
+                                    - _wrap(theta_ref - self.prev_theta_ref[rows])) / np.where(with_rate, dt, 1.0), 0.0)
+        self.prev_t_s[rows], self.prev_theta_bar[rows], self.prev_theta_ref[rows] = t, theta_bar, theta_ref
+        self.has_prev[rows] = True
+        sign = self.turn_sign[rows]
+        committed = np.where(sign != 0.0, sign, -np.copysign(1.0, error)) * p.offset_limit_rad
+        offset = np.where(np.abs(error) > p.commit_turn_rad, committed, -p.kp * error - p.kd_s * rate)
+        self.turn_sign[rows] = np.where(offset != 0.0, np.copysign(1.0, offset), sign)
+        return np.clip(offset, -p.offset_limit_rad, p.offset_limit_rad)
+
+
 class LineOfSight(Controller):
     name = "los"
 
     def __init__(self, params: LosParams):
         self.params = params
-        self.reset()
+        self._batch = LosBatch(params, 1)
 
     def reset(self) -> None:
-        self._prev: tuple[float, float, float] | None = None  # (t, θ̄, θ_ref)
-        self._turn_sign = 0.0  # sign of the last nonzero offset: + left
+        self._batch.reset()
 
     def act(self, inp: ControlInput) -> ControlOutput:
-        p = self.params
-        theta_ref = inp.path.tangent_yaw_rad - math.atan2(inp.path.d_p_m, p.lookahead_m)
-        theta_bar = mean_link_yaw(inp.head_yaw_rad, inp.joint_cmd_rad)
-        error = wrap_angle(theta_bar - theta_ref)
-        rate = 0.0
-        if self._prev is not None and inp.t_s > self._prev[0]:
-            dt = inp.t_s - self._prev[0]
-            rate = (wrap_angle(theta_bar - self._prev[1]) - wrap_angle(theta_ref - self._prev[2])) / dt
-        self._prev = (inp.t_s, theta_bar, theta_ref)
-        if abs(error) > p.commit_turn_rad:
-            offset = (self._turn_sign or -math.copysign(1.0, error)) * p.offset_limit_rad
-        else:
-            offset = -p.kp * error - p.kd_s * rate
-        if offset:
-            self._turn_sign = math.copysign(1.0, offset)
-        return ControlOutput(gait_offset_rad=max(-p.offset_limit_rad, min(p.offset_limit_rad, offset)))
+        offset = self._batch.act(np.array([0]), np.array([inp.t_s]), np.array([inp.path.d_p_m]),
+                                 np.array([inp.path.tangent_yaw_rad]), np.array([inp.head_yaw_rad]),
+                                 np.asarray(inp.joint_cmd_rad, dtype=float)[None, :])
+        return ControlOutput(gait_offset_rad=float(offset[0]))

@@ -25,6 +25,7 @@ class Expectation:
     tick_hz: float
     policy_period_s: float
     gait: dict  # GaitParams fields
+    los: dict | None = None  # LosParams fields (controller.los): a residual policy's LOS must be the config's
 
 
 def check_card(card: dict, expected: Expectation, source: str) -> None:
@@ -49,6 +50,21 @@ def check_card(card: dict, expected: Expectation, source: str) -> None:
     kind = card.get("action", {}).get("kind")
     if kind not in ACTION_KINDS:
         raise CardMismatch(f"{source}: policy card action.kind = {kind!r}, expected one of {sorted(ACTION_KINDS)}")
+    if "residual" in card:
+        _check_residual_los(card["residual"], expected, source)
+
+
+def _check_residual_los(residual: dict, expected: Expectation, source: str) -> None:
+    """A residual on LOS was trained on one LOS law: the daemon's own LineOfSight (controller.los) feeds its
+    φ_LOS feature, so every setting must be the config's."""
+    if expected.los is None:
+        raise CardMismatch(f"{source}: policy card residual.los is set, but the config has no controller.los")
+    card_los = residual.get("los") or {}
+    for key, want in expected.los.items():
+        got = card_los.get(key)
+        if got is None or abs(float(got) - float(want)) > 1e-9 * max(1.0, abs(float(want))):
+            raise CardMismatch(f"{source}: policy card residual.los.{key} = {got}, but the config has "
+                               f"controller.los.{key} = {want}")
 
 
 def card_layout(card: dict) -> str:
@@ -56,8 +72,9 @@ def card_layout(card: dict) -> str:
     return card.get("observation", {}).get("layout_name", "paper")
 
 
-def expectation_from(gait, tick_hz: float, policy_period_s: float, d_e_clip_m: float) -> Expectation:
-    return Expectation(d_e_clip_m, tick_hz, policy_period_s, dataclasses.asdict(gait))
+def expectation_from(gait, tick_hz: float, policy_period_s: float, d_e_clip_m: float, los=None) -> Expectation:
+    return Expectation(d_e_clip_m, tick_hz, policy_period_s, dataclasses.asdict(gait),
+                       None if los is None else dataclasses.asdict(los))
 
 
 def card_json(card: dict) -> str:

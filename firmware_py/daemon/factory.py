@@ -16,7 +16,7 @@ from firmware_py.localization.localizer import build_localizer as build_localize
 
 def policy_expectation(cfg: Config):
     return expectation_from(cfg.gait, cfg.rates.tick_hz, cfg.rates.policy_period_s,
-                            cfg.observation.d_e_clip_m)
+                            cfg.observation.d_e_clip_m, cfg.controller.los)
 
 
 def build_controller(cfg: Config, kind: str | None = None, policy_file: str | None = None) -> Controller:

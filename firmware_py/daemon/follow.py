@@ -6,8 +6,9 @@ import numpy as np
 
 from firmware_py.config import Config
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
+from firmware_py.controllers.los import LineOfSight
 from firmware_py.gait import start_ramp
-from firmware_py.observation import build_observation, tangent_ahead
+from firmware_py.observation import build_observation, layout, tangent_ahead
 from firmware_py.paths import PathState, PathTracker, parse_path
 
 
@@ -20,6 +21,8 @@ class PathFollower:
         self.output = ControlOutput(gait_offset_rad=0.0)
         self.path_state: PathState | None = None
         self.t0_s, self.tick0 = 0.0, 0
+        # the daemon's own LOS on its own estimate: the φ_LOS feature of a residual policy's observation
+        self.los = LineOfSight(cfg.controller.los) if cfg.controller.los is not None else None
 
     def start(self, t_s: float, tick: int, head_xy_m: np.ndarray, controller: Controller) -> None:
         """(Re)enter FOLLOW: the gait's clock restarts, the task only the first time."""
@@ -27,6 +30,8 @@ class PathFollower:
             self.tracker.reset(np.asarray(head_xy_m, dtype=float))
             self.started = True
         controller.reset()
+        if self.los is not None:
+            self.los.reset()
         self.t0_s, self.tick0 = t_s, tick
 
     def policy_due(self, tick: int) -> bool:
@@ -41,9 +46,13 @@ class PathFollower:
     def act(self, t_s: float, controller: Controller, head_yaw_rad: float, joint_cmd_rad: np.ndarray) -> None:
         """One policy step: the observation of the path state, the controller's output (checked finite)."""
         ps = self.path_state
+        los_rad = 0.0
+        if layout(controller.obs_layout).needs_los:
+            los_inp = ControlInput(t_s - self.t0_s, np.zeros(0, np.float32), ps, head_yaw_rad, joint_cmd_rad.copy())
+            los_rad = self.los.act(los_inp).gait_offset_rad
         obs = build_observation(ps.d_p_m, ps.d_e_m, joint_cmd_rad, self.cfg.observation.d_e_clip_m,
                                 controller.obs_layout, head_yaw_rad, ps.tangent_yaw_rad,
-                                tangent_ahead(self.tracker.path, ps.s_m))
+                                tangent_ahead(self.tracker.path, ps.s_m), los_rad)
         inp = ControlInput(t_s - self.t0_s, obs, ps, head_yaw_rad, joint_cmd_rad.copy())
         self.output = controller.act(inp).check_finite()
 

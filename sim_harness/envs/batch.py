@@ -24,6 +24,7 @@ import numpy as np
 from mujoco import rollout
 
 from firmware_py.config import Config
+from firmware_py.controllers.los import LosBatch
 from firmware_py.gait import clip_joint_angles, gait_angles_batch, mean_link_yaw, start_ramp
 from firmware_py.localization.board_view import BoardGeometry, BoardView, board_view
 from firmware_py.localization.marker_map import load_marker_map
@@ -88,6 +89,9 @@ class SnakeBatch:
         self.boards = BoardGeometry.of(load_marker_map(cfg.localization.marker_map_file))
         self.board_margin_rad = np.zeros(n)
         self.blind_s = np.zeros(n)  # how long no board has been keepable (the daemon stops after fix_stop_after_s)
+        # the one LOS law on what each snake's controller would see: the residual layout's φ_LOS feature
+        self.los = LosBatch(cfg.controller.los, n) if cfg.controller.los is not None else None
+        self.los_offset = np.zeros(n)
         self.track = None
         self.tasks: list[Task | None] = [None] * n
         self.perturbable = perturbable
@@ -138,6 +142,9 @@ class SnakeBatch:
             self.estimate[i] = seeded if self.use_estimate[i] else self.pose[i]
             self.est_tracker.reset(i, path, self.estimate[i, :2], task.target_distance_m)
             self.est_track = self.est_tracker.update(self.estimate[:, :2])
+        if self.los is not None:
+            self.los.reset(np.array([i]))
+            self._step_los(np.array([i]))
 
     # ---------------------------------------------------------------------------------------------- step
     def joint_commands(self, actions: np.ndarray) -> np.ndarray:
@@ -164,6 +171,8 @@ class SnakeBatch:
         self.track = track = self.tracker.update(self.pose[:, :2])
         if self.perturbable:
             self._sense(commands)
+        if self.los is not None:
+            self._step_los(np.arange(self.n))
         reached = self.tracker.reached(self.pose[:, :2], track.d_e_m, self.cfg.task.goal_tolerance_m)
         boards_lost = self._boards_lost()
         terms = reward_terms_batch(self.reward_params, track.d_p_m, d_e_before, track.d_e_m, head_before,
@@ -175,6 +184,19 @@ class SnakeBatch:
         info["is_success"] = reached
         info["boards_lost"] = boards_lost
         return StepResult(self.observe(), terms["reward"], reached | lost, truncated, info)
+
+    def _step_los(self, rows: np.ndarray) -> None:
+        """φ_LOS of the snakes `rows` for this step, from the path state and head yaw their controller sees
+        (sim_harness.rollout.controller_view: the modelled estimate where a camera knob is set)."""
+        est = self.use_estimate[rows]
+        tr, yaw = self.track, self.pose[:, 2]
+        d_p, tangent, head_yaw = tr.d_p_m[rows], tr.tangent_yaw_rad[rows], yaw[rows]
+        if est.any():
+            et = self.est_track
+            d_p = np.where(est, et.d_p_m[rows], d_p)
+            tangent = np.where(est, et.tangent_yaw_rad[rows], tangent)
+            head_yaw = np.where(est, self.estimate[rows, 2], head_yaw)
+        self.los_offset[rows] = self.los.act(rows, self.t_s[rows], d_p, tangent, head_yaw, self.joint_cmd[rows])
 
     def view(self, pose: np.ndarray) -> BoardView:
         """The boards the camera could keep from head poses [K, 3] (the pan's aim rule, its limit, the
@@ -217,7 +239,7 @@ class SnakeBatch:
         if lay.needs_heading:
             ahead = (self.est_tracker if self.perturbable else self.tracker).paths.tangents_ahead(tr.s_m, PREVIEW_M)
         return build_observations(lay.name, tr.d_p_m, tr.d_e_m, self.joint_cmd,
-                                  self.cfg.observation.d_e_clip_m, yaw, tr.tangent_yaw_rad, ahead)
+                                  self.cfg.observation.d_e_clip_m, yaw, tr.tangent_yaw_rad, ahead, self.los_offset)
 
     def info(self) -> dict[str, np.ndarray]:
         tr = self.track
