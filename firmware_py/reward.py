@@ -74,16 +74,14 @@ def path_reward(params: RewardParams, d_p_next_m):
 
 
 def reward_terms_batch(params: RewardParams, d_p_next_m, d_e_m, d_e_next_m, head_cmd_rad, head_cmd_next_rad,
-                       step_s: float = 0.1, reached=False, along_path_m=None) -> dict[str, np.ndarray]:
-    """Every term for N robots at once (arrays [N]); `reward` is their sum. `along_path_m`, the step's move of
-    the closest point along the path (s), gates r_p; by default the goal rule's progress d_e − d_e′, which is
-    the same once the robot is on the path (before the join the goal rule counts no progress, but moving
-    along the path while closing on it still earns r_p's pull, as it did before the rule)."""
+                       step_s: float = 0.1, reached=False) -> dict[str, np.ndarray]:
+    """Every term for N robots at once (arrays [N]); `reward` is their sum. The progress d_e − d_e′ is the
+    goal rule's (path followed within the join band), so before the join neither r_e nor the speed-gated r_p
+    pays: the way to earn is to join the path, then follow it."""
     progress = np.asarray(d_e_m, dtype=float) - np.asarray(d_e_next_m, dtype=float)
     r_p = path_reward(params, np.asarray(d_p_next_m, dtype=float))
     if params.r_p_full_speed_m_s > 0:  # no pay for standing on the path: the loophole of eq. 10
-        along = progress if along_path_m is None else np.asarray(along_path_m, dtype=float)
-        r_p = r_p * np.clip(along / (params.r_p_full_speed_m_s * step_s), 0.0, 1.0)
+        r_p = r_p * np.clip(progress / (params.r_p_full_speed_m_s * step_s), 0.0, 1.0)
     swing = np.abs(np.asarray(head_cmd_next_rad, dtype=float) - np.asarray(head_cmd_rad, dtype=float))
     shape = progress.shape  # r_p of a scalar kernel and a scalar `reached` broadcast to every robot
     terms = {"r_p": np.broadcast_to(r_p, shape).astype(float), "r_e": params.c_e * progress,

@@ -47,16 +47,17 @@ from sim_harness.metrics import run_summary
 from sim_harness.rollout import Trajectory, rollout
 
 SUITE_SEED = 2022
+HELD_OUT_SEED = 4711  # the held-out set's draws: never used to tune, select or ship anything (docs/training.md)
 TARGET_DISTANCE_M = 7.0
 EPISODE_MAX_S = 80.0  # a hard start (2 m off, heading backwards) then 7 m of path: ~45 s with LOS
 SHIPPED = ("hierarchical", "end_to_end", "hierarchical_no_head_penalty", "hierarchical_randomized")
 LABELS = {"hierarchical": "hierarchical PPO", "end_to_end": "end-to-end PPO",
           "hierarchical_no_head_penalty": "hierarchical, no p_h", "los": "LOS",
           "end_to_end_sampled": "end-to-end, sampled (training policy)", "los_textbook": "LOS, textbook (Δ 1 m)",
-          "hierarchical_randomized": "hierarchical, randomised training"}
+          "hierarchical_randomized": "hierarchical, randomised training", "residual_los": "residual on LOS"}
 COLOURS = {"hierarchical": "tab:red", "end_to_end": "tab:blue", "hierarchical_no_head_penalty": "tab:orange",
-           "los": "tab:green", "end_to_end_sampled": "tab:purple", "los_textbook": "tab:olive",
-           "hierarchical_randomized": "tab:brown"}
+           "los": "tab:green", "end_to_end_sampled": "tab:pink", "los_textbook": "tab:olive",
+           "hierarchical_randomized": "tab:brown", "residual_los": "tab:purple"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,7 +67,7 @@ class Case:
     path: str
     start: tuple[float, float, float]
     target_distance_m: float = TARGET_DISTANCE_M
-    group: str = "regular"  # regular | hard | paper
+    group: str = "regular"  # regular | hard | paper | issue
 
     @property
     def options(self) -> dict:
@@ -76,6 +77,11 @@ class Case:
 PAPER_EXPERIMENTS = (
     Case("paper_line", "line", "line:y=0", (0.0, -0.9, 0.0), group="paper"),
     Case("paper_circle", "circle", "circle:r=2", (-0.25, 2.0, math.pi), group="paper"),
+)
+ISSUE_CASES = (  # issue 28's unseen starts that went wrong: only in the held-out set
+    Case("issue_circle_centre", "circle", "circle:r=1.8", (0.0, 0.0, 0.0), 8.0, group="issue"),
+    Case("issue_line_below", "line", "line:y=-1.6", (0.0, 0.0, 0.4), group="issue"),
+    Case("issue_line_above", "line", "line:y=1.4", (0.0, 0.0, 0.0), group="issue"),
 )
 HARD_STARTS = (  # (name, |offset| range m, heading off the tangent, rad: + turns away from the path)
     ("far_away", (1.5, 2.0), (math.pi / 3, math.pi / 2)),
@@ -115,11 +121,25 @@ def make_suite(cfg: Config, per_kind: int = 6, seed: int = SUITE_SEED, hard_star
     return cases + list(PAPER_EXPERIMENTS)
 
 
+def held_out_suite(cfg: Config) -> list[Case]:
+    """The held-out set: the suite's recipe (6 regular cases of each kind, every hard start) drawn from
+    HELD_OUT_SEED, named `ho_…`, and issue 28's three unseen starts; no paper experiments (they are fixed)."""
+    drawn = [dataclasses.replace(c, name=f"ho_{c.name}") for c in make_suite(cfg, 6, HELD_OUT_SEED)
+             if c.group != "paper"]
+    return drawn + list(ISSUE_CASES)
+
+
+SUITES = ("full", "short", "tiny", "heldout")
+
+
 def suite_of(name: str, cfg: Config) -> list[Case]:
-    """full: 6 of each kind, every hard start, the paper's experiments; short: 1 of each, the hardest start of
-    each kind (2 m off, backwards), the experiments."""
+    """full (the one everything is selected on): 6 of each kind, every hard start, the paper's experiments;
+    short: 1 of each, the hardest start of each kind (2 m off, backwards), the experiments; heldout: the
+    held-out set (never selected on)."""
     if name == "tiny":  # 1 of each kind and the experiments (tests of the tools that run suites)
         return make_suite(cfg, 1, hard_starts=())
+    if name == "heldout":
+        return held_out_suite(cfg)
     return make_suite(cfg, 6, hard_starts=HARD_STARTS) if name == "full" else make_suite(cfg, 1, hard_starts=HARD_STARTS[2:])
 
 
@@ -213,10 +233,20 @@ def load_controller(name: str, spec: str, cfg: Config):
     return policy, ("hierarchical" if policy.action_kind == "gait_offset" else "end_to_end")
 
 
+def board_figures(env: SnakeEnv, traj: Trajectory) -> dict:
+    """Boards in view over a run (firmware_py/localization/board_view.py, the pan's aim rule): the fraction of
+    samples with a keepable board, the smallest margin, and whether the run ended with the boards lost."""
+    pose = np.column_stack([np.asarray(traj.xy, dtype=float), np.asarray(traj.head_yaw_rad, dtype=float)])
+    margin = env.unwrapped.batch.view(pose).margin_rad
+    return {"board_visible_frac": float(np.mean(margin >= 0.0)), "board_margin_min_rad": float(np.min(margin)),
+            "boards_lost": bool(traj.boards_lost)}
+
+
 def run_case(controller, env: SnakeEnv, case: Case, seed: int = 0) -> tuple[dict, Trajectory]:
     traj = rollout(env, controller, seed=seed, options=case.options)
     figures = run_summary(traj.t_s, traj.xy, traj.head_cmd_rad, parse_path(case.path), case.target_distance_m,
-                          reached_target=traj.success)
+                          reached_target=traj.success, join_band_m=env.unwrapped.cfg.task.join_band_m)
+    figures.update(board_figures(env, traj))
     progress_m = figures.pop("progress_m")  # the column after duration_s, as before
     row = {"case": case.name, "kind": case.kind, "group": case.group, "path": case.path,
            "start": " ".join(f"{v:g}" for v in case.start),
@@ -251,9 +281,21 @@ def _median(values):
     return float(np.median(values)) if values else None
 
 
+def _subset_figures(runs: list[dict], tag: str) -> dict:
+    """The figures of one path kind or group of a controller's runs, each key suffixed with its tag."""
+    conv = [r["convergence_time_s"] for r in runs if r["converged"]]
+    return {f"converged_frac_{tag}": float(np.mean([r["converged"] for r in runs])) if runs else None,
+            f"success_frac_{tag}": float(np.mean([r["success"] for r in runs])) if runs else None,
+            f"cross_track_mean_{tag}_m": _mean(r["cross_track_mean_m"] for r in runs),
+            f"convergence_time_median_{tag}_s": _median(conv),
+            f"time_to_target_median_{tag}_s": _median(r["time_to_target_s"] for r in runs),
+            f"board_visible_frac_min_{tag}": min((r["board_visible_frac"] for r in runs if "board_visible_frac" in r),
+                                                 default=None)}
+
+
 def summarise(rows: list[dict]) -> list[dict]:
-    """One row per controller: over the whole suite, per path kind and per group (regular, hard, paper).
-    Cross-track figures are after convergence; a run that never converged contributes its whole run."""
+    """One row per controller: over the whole suite, per path kind and per group (regular, hard, paper,
+    issue). Cross-track figures are after convergence; a run that never converged contributes its whole run."""
     out = []
     for name in dict.fromkeys(r["controller"] for r in rows):
         mine = [r for r in rows if r["controller"] == name]
@@ -269,20 +311,19 @@ def summarise(rows: list[dict]) -> list[dict]:
             "head_swing_p95_rad": _mean(r["head_swing_p95_rad"] for r in mine),
             "success_frac": float(np.mean([r["success"] for r in mine])),
             "time_to_target_median_s": _median(r["time_to_target_s"] for r in mine),
+            "board_visible_frac": _mean(r.get("board_visible_frac") for r in mine),
+            "board_visible_frac_min": min((r["board_visible_frac"] for r in mine if "board_visible_frac" in r),
+                                          default=None),
+            "boards_lost_runs": sum(bool(r.get("boards_lost")) for r in mine),
             "progress_mean_m": _mean(r["progress_m"] for r in mine),
             "speed_mean_m_s": _mean(r["speed_along_path_m_s"] for r in mine),
             "episode_return_mean": _mean(r["episode_return"] for r in mine),
             "p_h_frac": _mean(r["p_h_frac"] for r in mine),
         }
         for k in ("line", "sine", "circle"):
-            kind = [r for r in mine if r["kind"] == k]
-            row[f"cross_track_mean_{k}_m"] = _mean(r["cross_track_mean_m"] for r in kind)
-            row[f"converged_frac_{k}"] = float(np.mean([r["converged"] for r in kind])) if kind else None
-            row[f"convergence_time_median_{k}_s"] = _median(r["convergence_time_s"] for r in kind if r["converged"])
-        for g in ("regular", "hard", "paper"):
-            group = [r for r in mine if r.get("group") == g]
-            row[f"converged_frac_{g}"] = float(np.mean([r["converged"] for r in group])) if group else None
-            row[f"success_frac_{g}"] = float(np.mean([r["success"] for r in group])) if group else None
+            row.update(_subset_figures([r for r in mine if r["kind"] == k], k))
+        for g in ("regular", "hard", "paper", "issue"):
+            row.update(_subset_figures([r for r in mine if r.get("group") == g], g))
         out.append(row)
     return out
 
@@ -455,9 +496,10 @@ def main(argv=None) -> dict:
     p.add_argument("--controller", action="append", default=None, metavar="NAME[=FILE.onnx]",
                    help="'los', a shipped method name, NAME=FILE.onnx or NAME=stochastic:RUN_DIR (a run's "
                         "sampled SB3 policy, not the robot runtime); repeat (default: shipped + LOS)")
-    p.add_argument("--suite", choices=["full", "short", "tiny"], default="full",
+    p.add_argument("--suite", choices=SUITES, default="full",
                    help="full: 6 of each kind, 3 hard starts of each kind, the paper's experiments; short: 1 of each, "
-                        "1 hard start of each, the experiments; tiny: 1 of each and the experiments")
+                        "1 hard start of each, the experiments; tiny: 1 of each and the experiments; heldout: the "
+                        "held-out set (drawn from another seed, and issue 28's starts)")
     p.add_argument("--out", default=REPORTS_DIR)
     p.add_argument("--no-plots", action="store_true")
     args = p.parse_args(argv)

@@ -73,7 +73,8 @@ COMBINED = {  # name → the knobs it sets to their hard edge
 }
 
 # the issue's targets (robustness report)
-CROSS_TRACK_RATIO_MAX = 1.5  # × the same controller's nominal figure
+CROSS_TRACK_RATIO_MAX = 1.5  # × the same controller's nominal figure (issue 15, edges)
+LOS_RATIO_MAX = 1.1  # × LOS's figure under the same setting (issue 28, edges and combined settings)
 HARNESS_AGREEMENT_MAX = 0.20  # relative difference, harness against environment
 TARGET_FIGURES = ("cross_track_mean_m", "convergence_time_s", "progress_m")
 
@@ -219,8 +220,9 @@ def summarise(rows: list[dict], settings: list[Setting]) -> list[dict]:
 
 
 def target_checks(summary: list[dict], policy: str, baseline: str | None) -> list[dict]:
-    """The issue's targets for `policy` under every perturbed setting: converges on every run; cross-track after
-    convergence ≤ 1.5 × its nominal figure and ≤ the baseline's (tuned LOS) under the same setting."""
+    """The targets for `policy` under every perturbed setting: converges on every run; cross-track after
+    convergence ≤ 1.5 × its nominal figure (issue 15) and ≤ 1.1 × the baseline's (tuned LOS) under the same
+    setting (issue 28)."""
     base = {s["setting"]: s for s in summary if s["controller"] == baseline}
     out = []
     for s in summary:
@@ -233,7 +235,7 @@ def target_checks(summary: list[dict], policy: str, baseline: str | None) -> lis
             "all_converged": s["converged_frac"] == 1.0,
             "within_ratio": ratio is not None and ratio <= CROSS_TRACK_RATIO_MAX,
             # LOS converging on no run at all leaves nothing to beat: counted as met if the policy has a figure
-            "not_worse_than_los": mine is not None and (los is None or mine <= los),
+            "within_los": mine is not None and (los is None or mine <= LOS_RATIO_MAX * los),
         })
     return out
 
@@ -244,11 +246,10 @@ def _verdict(ok: bool) -> str:
 
 
 def targets_markdown(summary: list[dict], policies: list[str], baseline: str | None) -> list[str]:
-    lines = ["## The issue's targets", "",
-             (f"At every edge setting the policy converges on every run; its cross-track after convergence is "
-             f"≤ {CROSS_TRACK_RATIO_MAX:g} × its nominal figure and ≤ {baseline or 'LOS'}'s under the same "
-             "setting. Combined settings are shown too but are beyond the targets (they count in no verdict)."),
-             ""]
+    lines = ["## The issues' targets", "",
+             (f"Issue 28: at every edge and combined setting the policy converges on every run and its cross-track "
+              f"after convergence is ≤ {LOS_RATIO_MAX:g} × {baseline or 'LOS'}'s under the same setting. Issue 15 "
+              f"(edges only): ≤ {CROSS_TRACK_RATIO_MAX:g} × its own nominal figure."), ""]
     for name in policies:
         checks = target_checks(summary, name, baseline)
         edges = [c for c in checks if c["group"] == "edge"]
@@ -257,19 +258,22 @@ def targets_markdown(summary: list[dict], policies: list[str], baseline: str | N
         if nominal:  # the yardstick of the ratio, and whether the suite is hard for it even unperturbed
             lines += [(f"Nominal: converged on {nominal['converged_frac']:.0%} of the runs, cross-track after "
                       f"convergence {_fmt(nominal['cross_track_converged_m'])} m."), ""]
-        for key, what in (("all_converged", "converges on every run at every edge"),
-                          ("within_ratio", f"cross-track ≤ {CROSS_TRACK_RATIO_MAX:g} × nominal at every edge"),
-                          ("not_worse_than_los", f"cross-track ≤ {baseline}'s at every edge")):
-            if key == "not_worse_than_los" and baseline is None:
+        for key, what, among in (("all_converged", "converges on every run at every edge and combined setting", checks),
+                                 ("within_los", (f"cross-track ≤ {LOS_RATIO_MAX:g} × {baseline}'s at every edge and "
+                                                "combined setting"), checks),
+                                 ("within_ratio", f"cross-track ≤ {CROSS_TRACK_RATIO_MAX:g} × nominal at every edge",
+                                  edges)):
+            if key == "within_los" and baseline is None:
                 continue
-            failing = [c["setting"] for c in edges if not c[key]]
-            detail = f" (fails at {len(failing)} of {len(edges)}: {', '.join(failing)})" if failing else ""
-            lines.append(f"- {what}: {_verdict(bool(edges) and not failing)}{detail}")
-        lines += ["", "| setting | converged on every run | ≤ 1.5 × nominal | ≤ LOS |", "|---|---|---|---|"]
+            failing = [c["setting"] for c in among if not c[key]]
+            detail = f" (fails at {len(failing)} of {len(among)}: {', '.join(failing)})" if failing else ""
+            lines.append(f"- {what}: {_verdict(bool(among) and not failing)}{detail}")
+        lines += ["", (f"| setting | converged on every run | ≤ {CROSS_TRACK_RATIO_MAX:g} × nominal | "
+                      f"≤ {LOS_RATIO_MAX:g} × LOS |"), "|---|---|---|---|"]
         for c in checks:
             label = c["setting"] + (" (combined)" if c["group"] == "combined" else "")
             lines.append(f"| {label} | {_fmt(c['all_converged'])} | {_fmt(c['within_ratio'])} | "
-                         f"{_fmt(c['not_worse_than_los']) if baseline else '–'} |")
+                         f"{_fmt(c['within_los']) if baseline else '–'} |")
         lines.append("")
     return lines
 

@@ -24,6 +24,7 @@ class Trajectory:
     start: tuple = ()  # (x_m, y_m, yaw_rad) the episode started from
     target_distance_m: float = 0.0
     success: bool = False
+    boards_lost: bool = False  # ended because no board was keepable for fix_stop_after_s
     progress_m: float = 0.0
 
     @property
@@ -74,5 +75,6 @@ def rollout(env, controller: Controller, seed: int = 0, options: dict | None = N
         traj.head_yaw_rad.append(info["head_yaw_rad"])
         traj.p_h.append(info["p_h"])
     traj.success = bool(info.get("is_success", False))
+    traj.boards_lost = bool(info.get("boards_lost", False))
     traj.progress_m = float(info["progress_m"])
     return traj

@@ -102,8 +102,8 @@ def test_markdown_reports_each_target_for_the_policy(tiny):
     with open(os.path.join(out, "robustness.md")) as f:
         md = f.read()
     assert "### nominal" in md and "### los" not in md  # targets for policies, LOS is the yardstick
-    for what in ("converges on every run at every edge", "cross-track ≤ 1.5 × nominal at every edge",
-                 "cross-track ≤ los's at every edge"):
+    for what in ("converges on every run at every edge and combined setting", "cross-track ≤ 1.5 × nominal at every edge",
+                 "cross-track ≤ 1.1 × los's at every edge and combined setting"):
         assert f"- {what}: **met**" in md or f"- {what}: **not met**" in md
     for setting in TINY_SETTINGS[1:]:
         assert f"| {setting}" in md
@@ -124,14 +124,16 @@ def test_each_target_is_checked_against_its_threshold():
                _row("p", "ok", "edge", 1.0, 0.05, 1.25), _row("los", "ok", "edge", 1.0, 0.06, 1.2),
                _row("p", "misses", "edge", 0.8, 0.05, 1.25), _row("los", "misses", "edge", 1.0, 0.06, 1.2),
                _row("p", "drifts", "edge", 1.0, 0.07, 1.75), _row("los", "drifts", "edge", 1.0, 0.08, 1.6),
-               _row("p", "worse", "edge", 1.0, 0.05, 1.25), _row("los", "worse", "edge", 1.0, 0.045, 0.9)]
+               _row("p", "worse", "edge", 1.0, 0.05, 1.25), _row("los", "worse", "edge", 1.0, 0.045, 0.9),
+               _row("p", "close", "combined", 1.0, 0.05, 1.25), _row("los", "close", "combined", 1.0, 0.047, 0.9)]
     checks = {c["setting"]: c for c in robustness.target_checks(summary, "p", "los")}
-    assert set(checks) == {"ok", "misses", "drifts", "worse"}
+    assert set(checks) == {"ok", "misses", "drifts", "worse", "close"}
     assert checks["ok"] == {"setting": "ok", "group": "edge", "all_converged": True, "within_ratio": True,
-                            "not_worse_than_los": True}
+                            "within_los": True}
     assert not checks["misses"]["all_converged"]
-    assert not checks["drifts"]["within_ratio"] and checks["drifts"]["not_worse_than_los"]
-    assert not checks["worse"]["not_worse_than_los"] and checks["worse"]["within_ratio"]
+    assert not checks["drifts"]["within_ratio"] and checks["drifts"]["within_los"]
+    assert not checks["worse"]["within_los"] and checks["worse"]["within_ratio"]  # 1.11 × LOS's
+    assert checks["close"]["within_los"] and checks["close"]["group"] == "combined"  # 1.06 × LOS's
 
 
 def test_harness_times_count_from_the_start_of_following():

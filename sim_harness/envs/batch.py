@@ -164,7 +164,7 @@ class SnakeBatch:
                             nstep=self._ctrl.shape[1], state=self._states, sensordata=self._sensors)
         self.state[:] = self._states[:, -1]
         self.pose = sim.head_poses_from_qpos(self.model, self.idx, self.state[:, 1:1 + self.model.nq])
-        head_before, d_e_before, s_before = self.joint_cmd[:, 0].copy(), self.track.d_e_m, self.track.s_m
+        head_before, d_e_before = self.joint_cmd[:, 0].copy(), self.track.d_e_m
         self.joint_cmd = commands[:, -1].copy()
         self.t_s += self.step_s
         self.steps += 1
@@ -176,7 +176,7 @@ class SnakeBatch:
         reached = self.tracker.reached(self.pose[:, :2], track.d_e_m, self.cfg.task.goal_tolerance_m)
         boards_lost = self._boards_lost()
         terms = reward_terms_batch(self.reward_params, track.d_p_m, d_e_before, track.d_e_m, head_before,
-                                   self.joint_cmd[:, 0], self.step_s, reached, along_path_m=track.s_m - s_before)
+                                   self.joint_cmd[:, 0], self.step_s, reached)
         lost = (np.abs(track.d_p_m) > self.cfg.sim.off_track_m) | boards_lost
         truncated = (self.steps >= self.max_steps) & ~(reached | lost)
         info = self.info()
