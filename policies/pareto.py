@@ -12,8 +12,9 @@ convergence. The tuned LOS is the grid's setting with the best cross-track on th
 kinds' means) among those converging and reaching the target on every run; the issue's targets are checked
 against it (docs/training.md, the residual).
 
-Writes --out: pareto_runs.csv (one row per suite × controller × case), pareto.json (summaries, the
-per-method spread, the tuned LOS, the targets), pareto.md and pareto.png.
+Writes --out: pareto_runs.csv and pareto_rows.json (one row per suite × controller × case; `--reuse` keeps them
+and runs only what is missing), pareto.json (summaries, the per-method spread, the tuned LOS, the targets),
+pareto.md and pareto.png. `--harness NAME=SPEC` also runs the hard starts through the full harness.
 """
 from __future__ import annotations
 
@@ -25,7 +26,14 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from firmware_py import strict_json
-from policies.cli_checks import InputError, OneLineParser, exits_on_input_error, output_dir, positive_int
+from policies.cli_checks import (
+    InputError,
+    OneLineParser,
+    exits_on_input_error,
+    output_dir,
+    positive_int,
+    read_json,
+)
 from policies.common import REPORTS_DIR, load_harness_config
 from policies.curves import find_runs
 from policies.evaluate import COLOURS, LABELS, _fmt, evaluate, suite_of, summarise
@@ -68,8 +76,19 @@ def _evaluate_one(job: tuple[str, str, str]) -> list[dict]:
     return [{"suite": suite, **r} for r in rows]
 
 
-def run_all(specs: dict[str, str], suites: list[str], workers: int) -> list[dict]:
-    jobs = [(suite, name, spec) for suite in suites for name, spec in specs.items()]
+def reused_rows(out: str, specs: dict[str, str], suites: list[str]) -> list[dict]:
+    """The rows of an earlier run (pareto_rows.json in --out) of the controllers and suites asked for now."""
+    path = os.path.join(out, "pareto_rows.json")
+    if not os.path.exists(path):
+        return []
+    rows = read_json(path, "the pareto_rows.json policies.pareto writes")
+    if not isinstance(rows, list):
+        raise InputError(f"{path}: expected a list of runs (the pareto_rows.json policies.pareto writes)")
+    return [r for r in rows if r.get("suite") in suites and r.get("controller") in specs]
+
+
+def run_all(specs: dict[str, str], suites: list[str], workers: int, skip=frozenset()) -> list[dict]:
+    jobs = [(suite, name, spec) for suite in suites for name, spec in specs.items() if (suite, name) not in skip]
     if workers <= 1:
         parts = [_evaluate_one(j) for j in jobs]
     else:
@@ -248,6 +267,46 @@ def plot(result: dict, png: str) -> None:
     plt.close(fig)
 
 
+# ------------------------------------------------------------------------------------------ harness subset
+HARNESS_FIGURES = ("marker_visible_frac", "reached_target", "converged", "cross_track_mean_m", "time_to_target_s",
+                   "final_state")
+
+
+def harness_hard_starts(controllers: dict[str, str], suites: list[str]) -> list[dict]:
+    """The hard starts (and the held-out set's issue cases) of each suite through the full harness (the daemon,
+    the wire-level twins, the rendered camera and the real localiser): what the camera really kept in view."""
+    import tempfile  # noqa: PLC0415
+
+    from policies.robustness import Setting, run_harness_case  # noqa: PLC0415 - its subprocess runner
+
+    cfg, out = load_harness_config(), []
+    for suite in suites:
+        cases = [c for c in suite_of(suite, cfg) if c.group in ("hard", "issue")]
+        for name, spec in controllers.items():
+            for case in cases:
+                with tempfile.TemporaryDirectory(prefix="pareto-harness-") as root:  # MCAP telemetry: MBs a run
+                    h = run_harness_case(spec, Setting("nominal", "nominal"), case, root)
+                out.append({"suite": suite, "controller": name, "case": case.name, "path": case.path,
+                            **{k: h.get(k) for k in HARNESS_FIGURES}})
+                print(f"harness {suite} {name} {case.name}: vis {h.get('marker_visible_frac')}, "
+                      f"{h.get('final_state')}", file=sys.stderr, flush=True)
+    return out
+
+
+def harness_markdown(rows: list[dict]) -> list[str]:
+    lines = ["", "## Through the harness: the hard starts (marker_visible_frac: frames with a marker detected)", "",
+             "| suite | case | path | " + " | ".join(dict.fromkeys(r["controller"] for r in rows)) + " |",
+             "|---|---|---|" + "---|" * len(dict.fromkeys(r["controller"] for r in rows))]
+    by = {}
+    for r in rows:
+        by.setdefault((r["suite"], r["case"], r["path"]), []).append(
+            f"vis {_fmt(r['marker_visible_frac'], 2)}, {r['final_state']}, {_cm(r['cross_track_mean_m'])} cm, "
+            f"{_fmt(r['time_to_target_s'], 1)} s")
+    for (suite, case, path), cells in by.items():
+        lines.append(f"| {SUITE_NAMES.get(suite, suite)} | {case} | `{path}` | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main(argv=None) -> dict:
     import time  # noqa: PLC0415
 
@@ -257,7 +316,12 @@ def main(argv=None) -> dict:
     p.add_argument("--suites", default="full,heldout", help="comma-separated: full (selected on), heldout")
     p.add_argument("--no-grid", action="store_true", help="only the config's LOS, not docs/baselines.md's grid")
     p.add_argument("--workers", type=positive_int, default=2)
+    p.add_argument("--harness", action="append", default=[], metavar="NAME=SPEC",
+                   help="also run the hard starts through the full harness for this controller (SPEC: los or an "
+                        ".onnx file; repeatable; ~1 min of wall time a run)")
     p.add_argument("--out", default=os.path.join(REPORTS_DIR, "pareto"))
+    p.add_argument("--reuse", action="store_true",
+                   help="keep the runs of --out's pareto_rows.json and run only the (suite, controller) pairs it lacks")
     args = p.parse_args(argv)
     output_dir(args.out, "--out")
     suites = [s for s in args.suites.split(",") if s]
@@ -267,8 +331,12 @@ def main(argv=None) -> dict:
     grid = LOS_GRID[1:2] if args.no_grid else LOS_GRID
     specs = {los_name(*g): f"los:{g[0]:g},{g[1]:g}" for g in grid} | {n: onnx for n, (_, _, onnx) in learned.items()}
     t0 = time.perf_counter()
-    rows = run_all(specs, suites, args.workers)
+    kept = reused_rows(args.out, specs, suites) if args.reuse else []
+    done = {(r["suite"], r["controller"]) for r in kept}
+    rows = kept + run_all(specs, suites, args.workers, skip=done)
     result = assemble(rows, learned, suites)
+    harness = {k: v for k, _, v in (h.partition("=") for h in args.harness)}
+    result["harness"] = harness_hard_starts(harness, suites) if harness else []
     meta = {"runs": len(rows), "wall_s": time.perf_counter() - t0, "workers": args.workers,
             "load": " ".join(f"{v:.1f}" for v in os.getloadavg()) + " (1/5/15-min load average at the end, 2 cores)"}
     write_outputs(args.out, rows, result, meta)
@@ -284,10 +352,13 @@ def write_outputs(out: str, rows: list[dict], result: dict, meta: dict) -> None:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         w.writerows(rows)
+    with open(os.path.join(out, "pareto_rows.json"), "w") as f:
+        strict_json.dump(rows, f)
     with open(os.path.join(out, "pareto.json"), "w") as f:
         strict_json.dump({**result, "meta": meta}, f, indent=2)
     with open(os.path.join(out, "pareto.md"), "w") as f:
-        f.write(markdown(result, meta))
+        f.write(markdown(result, meta) + ("\n".join(harness_markdown(result["harness"])) + "\n"
+                                          if result.get("harness") else ""))
     plot(result, os.path.join(out, "pareto.png"))
 
 
