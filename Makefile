@@ -94,14 +94,16 @@ train: install
 	$(MAKE) evaluate
 
 # make sweep: every shipped method × SEEDS on Ray Tune (local, or the cluster at RAY_ADDRESS), the shipped reward and
-# observation; then the same under the paper's reward and observation (Figure 2 both ways), and the randomised policy.
+# observation; then the same under the paper's reward and observation (Figure 2 both ways, end-to-end at 2 M steps),
+# and the randomised policy.
 PAPER_SETTINGS := --set observation.layout=paper --set sim.start=paper --set reward.r_p_full_speed_m_s=0 \
 	--set reward.c_target=0 --set reward.c_p_fine=0 --set sim.episode_max_s=40
 sweep: install
-	$(PY) -m policies.sweep --methods hierarchical,hierarchical_no_head_penalty --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/shipped
+	$(PY) -m policies.sweep --methods residual_los,hierarchical,hierarchical_no_head_penalty --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/shipped
 	$(PY) -m policies.sweep --methods end_to_end --seeds $(SEEDS) --timesteps 2000000 --out $(SWEEP)/shipped
 	$(PY) -m policies.sweep --methods hierarchical --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/randomised --set sim.randomization.enabled=true
-	$(PY) -m policies.sweep --methods hierarchical,end_to_end --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/paper $(PAPER_SETTINGS)
+	$(PY) -m policies.sweep --methods hierarchical --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/paper $(PAPER_SETTINGS)
+	$(PY) -m policies.sweep --methods end_to_end --seeds $(SEEDS) --timesteps 2000000 --out $(SWEEP)/paper $(PAPER_SETTINGS)
 
 train-all: sweep  ## the sweep, the best seed of each method shipped (chosen on the suite), then the report
 	$(PY) -m policies.ship --sweep $(SWEEP)/shipped --randomised $(SWEEP)/randomised
@@ -113,6 +115,7 @@ CURVE_RUNS = $(if $(wildcard $(SWEEP)/shipped),--runs $(SWEEP)/shipped) \
 evaluate: install  ## learning curves (when the sweep's runs are here), the evaluation suite, the robustness matrix, the report (policies/reports/)
 	$(if $(strip $(CURVE_RUNS)),$(PY) -m policies.curves $(CURVE_RUNS),@echo "no runs in $(SWEEP): learning curves kept as committed")
 	$(PY) -m policies.evaluate
+	$(if $(wildcard $(SWEEP)/shipped),$(PY) -m policies.pareto $(foreach m,residual_los hierarchical end_to_end,--learned $(m)=$(SWEEP)/shipped))
 	$(PY) -m policies.robustness
 	$(PY) -m policies.report
 

@@ -50,7 +50,7 @@ SUITE_SEED = 2022
 HELD_OUT_SEED = 4711  # the held-out set's draws: never used to tune, select or ship anything (docs/training.md)
 TARGET_DISTANCE_M = 7.0
 EPISODE_MAX_S = 80.0  # a hard start (2 m off, heading backwards) then 7 m of path: ~45 s with LOS
-SHIPPED = ("hierarchical", "end_to_end", "hierarchical_no_head_penalty", "hierarchical_randomized")
+SHIPPED = ("residual_los", "hierarchical", "end_to_end", "hierarchical_no_head_penalty", "hierarchical_randomized")
 LABELS = {"hierarchical": "hierarchical PPO", "end_to_end": "end-to-end PPO",
           "hierarchical_no_head_penalty": "hierarchical, no p_h", "los": "LOS",
           "end_to_end_sampled": "end-to-end, sampled (training policy)", "los_textbook": "LOS, textbook (Δ 1 m)",
@@ -437,7 +437,7 @@ FIGURES = (("fig3_line.png", "line_1", "Line"), ("fig4_sine.png", "sine_1", "Sin
            ("exp_circle.png", "paper_circle", "Paper experiment: circle"))
 
 
-def plot_all(trajs: dict, cases: list[Case], out_dir: str, only=("hierarchical", "end_to_end", "los")) -> None:
+def plot_all(trajs: dict, cases: list[Case], out_dir: str, only=("residual_los", "hierarchical", "end_to_end", "los")) -> None:
     by_name = {c.name: c for c in cases}
     shown = {k: v for k, v in trajs.items() if k in only} or trajs
     for png, case_name, title in FIGURES:

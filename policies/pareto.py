@@ -4,7 +4,8 @@
         --learned hierarchical=policies/runs/sweep28/shipped        # → policies/reports/pareto/
 
 Controllers: every LOS setting of docs/baselines.md's grid (one point each), and every seed of each learned
-method (`--learned METHOD=DIR`: a sweep or a folder of run directories with policy.onnx; shown as mean ± sd
+method (`--learned METHOD=DIR`: that method's runs with a policy.onnx in a sweep or a folder of run
+directories; shown as mean ± sd
 over the seeds). Suites: `full` (the evaluation suite, the one everything is tuned and selected on) and
 `heldout` (drawn from policies.evaluate.HELD_OUT_SEED, never selected on, plus issue 28's starts), reported
 apart. Per suite, per path kind and over the hard starts: median time to target and mean cross-track after
@@ -54,13 +55,14 @@ def los_name(lookahead_m: float, kp: float) -> str:
 
 
 def learned_controllers(items: list[str]) -> dict[str, tuple[str, int, str]]:
-    """{controller name: (method, seed, onnx)} from `METHOD=DIR` items."""
+    """{controller name: (method, seed, onnx)} from `METHOD=DIR` items: DIR's runs of that method."""
     out = {}
     for item in items:
         method, sep, directory = item.partition("=")
         if not sep or not os.path.isdir(directory):
             raise InputError(f"--learned {item!r}: expected METHOD=DIR with DIR a sweep or a folder of runs")
-        runs = [r for r in find_runs(directory) if os.path.exists(os.path.join(r["dir"], "policy.onnx"))]
+        runs = [r for r in find_runs(directory)
+                if r["method"] == method and os.path.exists(os.path.join(r["dir"], "policy.onnx"))]
         if not runs:
             raise InputError(f"--learned {item!r}: no run directory with a policy.onnx under {directory}")
         for r in runs:

@@ -50,7 +50,8 @@ OUT_DIR = os.path.join(REPORTS_DIR, "robustness")
 EXIT_INPUT = 2
 CAMERA_SEED = 15  # the camera model's phase and noise per case (seed_camera)
 
-DEFAULT_SPECS = {
+DEFAULT_SPECS = {  # the first one present also runs the harness subset
+    "residual_los": os.path.join(POLICIES_DIR, "residual_los.onnx"),
     "randomized": os.path.join(POLICIES_DIR, "hierarchical_randomized.onnx"),
     "nominal": os.path.join(POLICIES_DIR, "hierarchical.onnx"),
     "los": "los",
@@ -467,7 +468,8 @@ def compare_harness(name: str, spec: str, pairs, rows: list[dict]) -> list[dict]
 # ------------------------------------------------------------------------------------------------- CLI
 def parse_controllers(items: list[str] | None) -> dict[str, str]:
     """NAME=SPEC (SPEC 'los', FILE.onnx or stochastic:RUN_DIR), or NAME alone: randomized, nominal, los, or a
-    shipped method (policies/NAME.onnx). Default: the randomised policy if it is here, the nominal one, LOS."""
+    shipped method (policies/NAME.onnx). Default: the residual on LOS and the randomised policy if they are here,
+    the nominal one, LOS."""
     if not items:
         return {n: s for n, s in DEFAULT_SPECS.items() if s == "los" or os.path.exists(s)}
     out = {}
