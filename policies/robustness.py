@@ -334,8 +334,8 @@ def write_report(out_dir: str, rows, summary, controllers, settings, cases, harn
     write_csv(os.path.join(out_dir, "robustness_summary.csv"), summary)
     if harness_pairs:
         write_csv(os.path.join(out_dir, "harness_subset.csv"), harness_pairs)
-    baseline = next((n for n, spec in controllers.items() if spec == "los"), None)
-    policies = [n for n, spec in controllers.items() if spec != "los"]
+    baseline = "los" if "los" in controllers else next((n for n, spec in controllers.items() if spec == "los"), None)
+    policies = [n for n, spec in controllers.items() if spec != "los" and not spec.startswith("los:")]  # yardsticks
     checks = {name: target_checks(summary, name, baseline) for name in policies}
     with open(os.path.join(out_dir, "robustness_summary.json"), "w") as f:
         strict_json.dump({"summary": summary, "targets": checks, "harness_subset": harness_pairs,
@@ -467,7 +467,7 @@ def compare_harness(name: str, spec: str, pairs, rows: list[dict]) -> list[dict]
 
 # ------------------------------------------------------------------------------------------------- CLI
 def parse_controllers(items: list[str] | None) -> dict[str, str]:
-    """NAME=SPEC (SPEC 'los', FILE.onnx or stochastic:RUN_DIR), or NAME alone: randomized, nominal, los, or a
+    """NAME=SPEC (SPEC 'los', 'los:LOOKAHEAD_M,KP', FILE.onnx or stochastic:RUN_DIR), or NAME alone: randomized, nominal, los, or a
     shipped method (policies/NAME.onnx). Default: the residual on LOS and the randomised policy if they are here,
     the nominal one, LOS."""
     if not items:
@@ -478,7 +478,7 @@ def parse_controllers(items: list[str] | None) -> dict[str, str]:
         if not name:
             raise InputError(f"--controller: expected NAME[=SPEC], got {item!r}")
         spec = spec if sep else DEFAULT_SPECS.get(name, os.path.join(POLICIES_DIR, f"{name}.onnx"))
-        if spec != "los" and not spec.startswith("stochastic:") and not os.path.exists(spec):
+        if spec != "los" and not spec.startswith(("stochastic:", "los:")) and not os.path.exists(spec):
             raise InputError(f"--controller {item}: no such policy file {spec}")
         out[name] = spec
     return out
