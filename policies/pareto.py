@@ -43,7 +43,7 @@ from policies.evaluate import COLOURS, LABELS, _fmt, evaluate, suite_of, summari
 LOS_GRID = ((0.15, 0.25), (0.2, 0.25), (0.2, 0.2), (0.2, 0.3), (0.25, 0.25), (0.3, 0.2), (0.3, 0.25),
             (0.3, 0.35), (0.4, 0.25), (0.5, 0.25), (0.5, 0.35), (1.0, 0.2))
 TAGS = ("line", "sine", "circle", "hard")
-SUITE_NAMES = {"full": "suite (selected on)", "heldout": "held-out set"}
+SUITE_NAMES = {"full": "suite (selected on)", "heldout": "held-out set", "short": "short suite", "tiny": "tiny suite"}
 SPREAD_KEYS = ("converged_frac", "success_frac", "cross_track_mean_m", "convergence_time_median_s",
                "time_to_target_median_s", "board_visible_frac", "board_visible_frac_min", "head_swing_p95_rad",
                "speed_mean_m_s") + tuple(f"cross_track_mean_{t}_m" for t in TAGS) \
@@ -315,7 +315,8 @@ def main(argv=None) -> dict:
     p = OneLineParser(prog="python -m policies.pareto", description=__doc__.split("\n")[0])
     p.add_argument("--learned", action="append", default=[], metavar="METHOD=DIR",
                    help="a learned method's seeds: a sweep or a folder of run directories with policy.onnx (repeatable)")
-    p.add_argument("--suites", default="full,heldout", help="comma-separated: full (selected on), heldout")
+    p.add_argument("--suites", default="full,heldout",
+                   help="comma-separated: full (selected on), heldout (never selected on); short, tiny (tests)")
     p.add_argument("--no-grid", action="store_true", help="only the config's LOS, not docs/baselines.md's grid")
     p.add_argument("--workers", type=positive_int, default=2)
     p.add_argument("--harness", action="append", default=[], metavar="NAME=SPEC",
