@@ -89,6 +89,12 @@ def reused_rows(out: str, specs: dict[str, str], suites: list[str]) -> list[dict
     return [r for r in rows if r.get("suite") in suites and r.get("controller") in specs]
 
 
+def reused_harness(out: str) -> list[dict]:
+    """The harness rows of an earlier run (pareto.json in --out)."""
+    path = os.path.join(out, "pareto.json")
+    return (read_json(path, "the pareto.json policies.pareto writes").get("harness") or []) if os.path.exists(path) else []
+
+
 def run_all(specs: dict[str, str], suites: list[str], workers: int, skip=frozenset()) -> list[dict]:
     jobs = [(suite, name, spec) for suite in suites for name, spec in specs.items() if (suite, name) not in skip]
     if workers <= 1:
@@ -274,17 +280,22 @@ HARNESS_FIGURES = ("marker_visible_frac", "reached_target", "converged", "cross_
                    "final_state")
 
 
-def harness_hard_starts(controllers: dict[str, str], suites: list[str]) -> list[dict]:
+def harness_hard_starts(controllers: dict[str, str], suites: list[str], kept: list[dict] = ()) -> list[dict]:
     """The hard starts (and the held-out set's issue cases) of each suite through the full harness (the daemon,
-    the wire-level twins, the rendered camera and the real localiser): what the camera really kept in view."""
+    the wire-level twins, the rendered camera and the real localiser): what the camera really kept in view.
+    `kept`: earlier rows (--reuse); their (suite, controller) pairs are not run again."""
     import tempfile  # noqa: PLC0415
 
     from policies.robustness import Setting, run_harness_case  # noqa: PLC0415 - its subprocess runner
 
-    cfg, out = load_harness_config(), []
+    cfg = load_harness_config()
+    out = [r for r in kept if r["controller"] in controllers and r["suite"] in suites]
+    done = {(r["suite"], r["controller"]) for r in out}
     for suite in suites:
         cases = [c for c in suite_of(suite, cfg) if c.group in ("hard", "issue")]
         for name, spec in controllers.items():
+            if (suite, name) in done:
+                continue
             for case in cases:
                 with tempfile.TemporaryDirectory(prefix="pareto-harness-") as root:  # MCAP telemetry: MBs a run
                     h = run_harness_case(spec, Setting("nominal", "nominal"), case, root)
@@ -339,7 +350,8 @@ def main(argv=None) -> dict:
     rows = kept + run_all(specs, suites, args.workers, skip=done)
     result = assemble(rows, learned, suites)
     harness = {k: v for k, _, v in (h.partition("=") for h in args.harness)}
-    result["harness"] = harness_hard_starts(harness, suites) if harness else []
+    kept = reused_harness(args.out) if args.reuse else []
+    result["harness"] = harness_hard_starts(harness, suites, kept) if harness else []
     meta = {"runs": len(rows), "wall_s": time.perf_counter() - t0, "workers": args.workers,
             "load": " ".join(f"{v:.1f}" for v in os.getloadavg()) + " (1/5/15-min load average at the end, 2 cores)"}
     write_outputs(args.out, rows, result, meta)
