@@ -86,12 +86,7 @@ class SnakeBatch:
         self.joint_cmd = np.zeros((n, self.gait.n_joints))
         self.pose = np.zeros((n, 3))
         self.tracker = TrackerBatch(n, cfg.task.join_band_m)
-        self.boards = BoardGeometry.of(load_marker_map(cfg.localization.marker_map_file))
-        self.board_margin_rad = np.zeros(n)
-        self.blind_s = np.zeros(n)  # how long no board has been keepable (the daemon stops after fix_stop_after_s)
-        # the one LOS law on what each snake's controller would see: the residual layout's φ_LOS feature
-        self.los = LosBatch(cfg.controller.los, n) if cfg.controller.los is not None else None
-        self.los_offset = np.zeros(n)
+        self._init_boards_and_los(cfg, n)
         self.track = None
         self.tasks: list[Task | None] = [None] * n
         self.perturbable = perturbable
@@ -105,6 +100,14 @@ class SnakeBatch:
             self.sensing = SensedHeadPose(n, self.tick_s, np.random.default_rng([seed, 0x5E75]))
             self.est_tracker = TrackerBatch(n, cfg.task.join_band_m)
             self._zero_rng = np.random.default_rng([seed, 0x2E50])
+
+    def _init_boards_and_los(self, cfg: Config, n: int) -> None:
+        self.boards = BoardGeometry.of(load_marker_map(cfg.localization.marker_map_file))
+        self.board_margin_rad = np.zeros(n)
+        self.blind_s = np.zeros(n)  # how long no board has been keepable (the daemon stops after fix_stop_after_s)
+        # the one LOS law on what each snake's controller would see: the residual layout's φ_LOS feature
+        self.los = LosBatch(cfg.controller.los, n) if cfg.controller.los is not None else None
+        self.los_offset = np.zeros(n)
 
     def close(self) -> None:
         self.runner.close()
