@@ -4,8 +4,9 @@
         --learned hierarchical=policies/runs/sweep28/shipped        # → policies/reports/pareto/
 
 Controllers: every LOS setting of docs/baselines.md's grid (one point each), and every seed of each learned
-method (`--learned METHOD=DIR`: that method's runs with a policy.onnx in a sweep or a folder of run
-directories; shown as mean ± sd
+method (`--learned LABEL=DIR[@FILE]`: that method's runs with a policy.onnx, or FILE, in a sweep or a folder
+of run directories, LABEL = METHOD or METHOD+TAG, e.g. `residual_los+selected=DIR@selected.onnx` for the
+checkpoints policies.select chose; shown as mean ± sd
 over the seeds). Suites: `full` (the evaluation suite, the one everything is tuned and selected on) and
 `heldout` (drawn from policies.evaluate.HELD_OUT_SEED, never selected on, plus issue 28's starts), reported
 apart. Per suite, per path kind and over the hard starts: median time to target and mean cross-track after
@@ -55,18 +56,22 @@ def los_name(lookahead_m: float, kp: float) -> str:
 
 
 def learned_controllers(items: list[str]) -> dict[str, tuple[str, int, str]]:
-    """{controller name: (method, seed, onnx)} from `METHOD=DIR` items: DIR's runs of that method."""
+    """{controller name: (label, seed, onnx)} from `LABEL=DIR[@FILE]` items: DIR's runs of the method LABEL
+    names (LABEL is METHOD or METHOD+TAG, e.g. residual_los+selected), each run's FILE (default policy.onnx)."""
     out = {}
     for item in items:
-        method, sep, directory = item.partition("=")
+        label, sep, where = item.partition("=")
+        directory, _, file_name = where.partition("@")
+        method = label.split("+")[0]
         if not sep or not os.path.isdir(directory):
-            raise InputError(f"--learned {item!r}: expected METHOD=DIR with DIR a sweep or a folder of runs")
+            raise InputError(f"--learned {item!r}: expected LABEL=DIR[@FILE] with DIR a sweep or a folder of runs")
         runs = [r for r in find_runs(directory)
-                if r["method"] == method and os.path.exists(os.path.join(r["dir"], "policy.onnx"))]
+                if r["method"] == method and os.path.exists(os.path.join(r["dir"], file_name or "policy.onnx"))]
         if not runs:
-            raise InputError(f"--learned {item!r}: no run directory with a policy.onnx under {directory}")
+            raise InputError(f"--learned {item!r}: no run of {method} with a {file_name or 'policy.onnx'} under "
+                             f"{directory}")
         for r in runs:
-            out[f"{method}#s{r['seed']}"] = (method, int(r["seed"]), os.path.join(r["dir"], "policy.onnx"))
+            out[f"{label}#s{r['seed']}"] = (label, int(r["seed"]), os.path.join(r["dir"], file_name or "policy.onnx"))
     return out
 
 
@@ -324,8 +329,9 @@ def main(argv=None) -> dict:
     import time  # noqa: PLC0415
 
     p = OneLineParser(prog="python -m policies.pareto", description=__doc__.split("\n")[0])
-    p.add_argument("--learned", action="append", default=[], metavar="METHOD=DIR",
-                   help="a learned method's seeds: a sweep or a folder of run directories with policy.onnx (repeatable)")
+    p.add_argument("--learned", action="append", default=[], metavar="LABEL=DIR[@FILE]",
+                   help="a learned method's seeds: its runs with FILE (default policy.onnx) in a sweep or a folder of "
+                        "run directories; LABEL is the method or METHOD+TAG (repeatable)")
     p.add_argument("--suites", default="full,heldout",
                    help="comma-separated: full (selected on), heldout (never selected on); short, tiny (tests)")
     p.add_argument("--no-grid", action="store_true", help="only the config's LOS, not docs/baselines.md's grid")
