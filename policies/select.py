@@ -66,11 +66,25 @@ def rank(targets: list[dict], summary: dict, step: int) -> tuple:
     return (met == len(targets), step if met == len(targets) else 0, met, -(summary["cross_track_mean_m"] or 1e9))
 
 
+def _earlier(run_dir: str, baseline: dict) -> dict[int, dict]:
+    """The checkpoints' figures of an earlier selection.json, if it was against the same baseline."""
+    path = os.path.join(run_dir, "selection.json")
+    if not os.path.exists(path):
+        return {}
+    with open(path) as f:
+        old = json.load(f)
+    same = old.get("baseline", {}).get("cross_track_mean_m") == baseline["cross_track_mean_m"]
+    return {f["step"]: f for f in old.get("checkpoints", [])} if same else {}
+
+
 def select_run(run: dict, cases, cfg, baseline: dict, rows_baseline: list[dict]) -> dict:
     """Every checkpoint of one run on the suite; the chosen one copied to selected.onnx."""
     work = os.path.join(run["dir"], "checkpoints")
-    figures = []
+    figures, earlier = [], _earlier(run["dir"], baseline)
     for step, stem in checkpoint_steps(run["dir"]):
+        if step in earlier:  # evaluated by an earlier selection against the same baseline
+            figures.append(earlier[step])
+            continue
         onnx = f"{stem}.onnx"
         if not os.path.exists(onnx):
             export_checkpoint(run["dir"], stem, onnx)
@@ -87,7 +101,8 @@ def select_run(run: dict, cases, cfg, baseline: dict, rows_baseline: list[dict])
     best = max(figures, key=lambda f: rank(f["targets"], f["summary"], f["step"]))
     shutil.copyfile(best["onnx"], os.path.join(run["dir"], "selected.onnx"))
     shutil.copyfile(os.path.splitext(best["onnx"])[0] + ".json", os.path.join(run["dir"], "selected.json"))
-    report = {"run_dir": run["dir"], "seed": run["seed"], "selected_step": best["step"], "checkpoints": figures}
+    report = {"run_dir": run["dir"], "seed": run["seed"], "selected_step": best["step"], "checkpoints": figures,
+              "baseline": baseline}
     with open(os.path.join(run["dir"], "selection.json"), "w") as f:
         strict_json.dump(report, f, indent=2)
     return report
