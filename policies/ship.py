@@ -3,7 +3,7 @@
     python -m policies.ship --sweep policies/runs/sweep/shipped [--randomised policies/runs/sweep/randomised]
 
 For each method in the sweep, each seed's exported policy (run_dir/policy.onnx) runs the full suite
-(policies.evaluate). The shipped one is the seed that converges on the most runs, then reaches the most
+(policies.evaluate; `--policy-file selected.onnx`: the checkpoint policies.select chose). The shipped one is the seed that converges on the most runs, then reaches the most
 targets, then tracks closest after convergence (cross-track mean). It is copied with its card to
 policies/<method>.onnx (the randomised sweep's hierarchical policy to policies/hierarchical_randomized.onnx).
 Every seed's suite figures, with their mean and spread over seeds, go to policies/reports/seeds.json and
@@ -44,8 +44,8 @@ def spread(per_seed: list[dict]) -> dict:
     return out
 
 
-def evaluate_seeds(runs: list[dict], cases, cfg) -> list[dict]:
-    controllers = {f"{r['label']}#s{r['seed']}": os.path.join(r["dir"], "policy.onnx") for r in runs}
+def evaluate_seeds(runs: list[dict], cases, cfg, policy_file: str = "policy.onnx") -> list[dict]:
+    controllers = {f"{r['label']}#s{r['seed']}": os.path.join(r["dir"], policy_file) for r in runs}
     missing = [p for p in controllers.values() if not os.path.exists(p)]
     if missing:
         raise InputError(f"{missing[0]}: no exported policy (policies.train exports one at the end of a run)")
@@ -54,8 +54,8 @@ def evaluate_seeds(runs: list[dict], cases, cfg) -> list[dict]:
     return [{"seed": r["seed"], "run_dir": r["dir"], **by_name[f"{r['label']}#s{r['seed']}"]} for r in runs]
 
 
-def ship(method: str, best: dict, out_name: str) -> str:
-    src = os.path.join(best["run_dir"], "policy.onnx")
+def ship(method: str, best: dict, out_name: str, policy_file: str = "policy.onnx") -> str:
+    src = os.path.join(best["run_dir"], policy_file)
     dst = os.path.join(POLICIES_DIR, f"{out_name}.onnx")
     shutil.copyfile(src, dst)
     shutil.copyfile(os.path.splitext(src)[0] + ".json", os.path.splitext(dst)[0] + ".json")
@@ -99,6 +99,8 @@ def main(argv=None) -> dict:
     p.add_argument("--randomised", default=None, type=existing_dir, help="the sweep of the randomised hierarchical policy")
     p.add_argument("--suite", choices=["full", "short"], default="full")
     p.add_argument("--no-copy", action="store_true", help="only evaluate and report, ship nothing")
+    p.add_argument("--policy-file", default="policy.onnx",
+                   help="each run's policy to weigh: policy.onnx (the end of training) or selected.onnx (policies.select)")
     p.add_argument("--out", default=REPORTS_DIR)
     args = p.parse_args(argv)
     output_dir(args.out, "--out")
@@ -114,11 +116,12 @@ def main(argv=None) -> dict:
     report = {}
     for out_name in dict.fromkeys(name for _, name in groups):
         runs = [r for r, name in groups if name == out_name]
-        per_seed = evaluate_seeds(runs, cases, cfg)
+        per_seed = evaluate_seeds(runs, cases, cfg, args.policy_file)
         best = max(per_seed, key=rank_key)
         report[out_name] = {"seeds": per_seed, "spread": spread(per_seed), "shipped_seed": best["seed"]}
         if not args.no_copy:
-            print(f"{out_name}: seed {best['seed']} shipped as {ship(runs[0]['method'], best, out_name)}")
+            print(f"{out_name}: seed {best['seed']} shipped as "
+                  f"{ship(runs[0]['method'], best, out_name, args.policy_file)}")
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "seeds.json")
     merged = {}
