@@ -98,24 +98,33 @@ train: install
 # and the randomised policy.
 PAPER_SETTINGS := --set observation.layout=paper --set sim.start=paper --set reward.r_p_full_speed_m_s=0 \
 	--set reward.c_target=0 --set reward.c_p_fine=0 --set sim.episode_max_s=40
+# The shipped controller, the residual on LOS, is trained with twice the precision weight (docs/training.md);
+# under the shipped reward it is Figure 2's third method.
 sweep: install
-	$(PY) -m policies.sweep --methods residual_los,hierarchical,hierarchical_no_head_penalty --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/shipped
+	$(PY) -m policies.sweep --methods residual_los --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/residual --set reward.c_p_fine=2
+	$(PY) -m policies.sweep --methods hierarchical,hierarchical_no_head_penalty --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/shipped
 	$(PY) -m policies.sweep --methods end_to_end --seeds $(SEEDS) --timesteps 2000000 --out $(SWEEP)/shipped
+	$(PY) -m policies.sweep --methods residual_los --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/residual_shipped_reward
 	$(PY) -m policies.sweep --methods hierarchical --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/randomised --set sim.randomization.enabled=true
 	$(PY) -m policies.sweep --methods hierarchical --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/paper $(PAPER_SETTINGS)
 	$(PY) -m policies.sweep --methods end_to_end --seeds $(SEEDS) --timesteps 2000000 --out $(SWEEP)/paper $(PAPER_SETTINGS)
 
 train-all: sweep  ## the sweep, the best seed of each method shipped (chosen on the suite), then the report
 	$(PY) -m policies.ship --sweep $(SWEEP)/shipped --randomised $(SWEEP)/randomised
+	$(PY) -m policies.ship --sweep $(SWEEP)/residual
 	$(MAKE) evaluate
 
 CURVE_RUNS = $(if $(wildcard $(SWEEP)/shipped),--runs $(SWEEP)/shipped) \
+	$(if $(wildcard $(SWEEP)/residual_shipped_reward),--runs $(SWEEP)/residual_shipped_reward) \
 	$(if $(wildcard $(SWEEP)/paper),--runs "$(SWEEP)/paper=paper reward") \
 	$(if $(wildcard $(SWEEP)/randomised),--runs "$(SWEEP)/randomised=randomised")
 evaluate: install  ## learning curves (when the sweep's runs are here), the evaluation suite, the robustness matrix, the report (policies/reports/)
 	$(if $(strip $(CURVE_RUNS)),$(PY) -m policies.curves $(CURVE_RUNS),@echo "no runs in $(SWEEP): learning curves kept as committed")
 	$(PY) -m policies.evaluate
-	$(if $(wildcard $(SWEEP)/shipped),$(PY) -m policies.pareto $(foreach m,residual_los hierarchical end_to_end,--learned $(m)=$(SWEEP)/shipped))
+	$(if $(wildcard $(SWEEP)/residual),$(PY) -m policies.pareto --learned residual_los=$(SWEEP)/residual \
+		$(foreach m,hierarchical end_to_end,--learned $(m)=$(SWEEP)/shipped) \
+		$(if $(wildcard $(SWEEP)/residual_shipped_reward),--learned residual_los+shipped_reward=$(SWEEP)/residual_shipped_reward) \
+		--harness residual_los=policies/residual_los.onnx --harness los=los)
 	$(PY) -m policies.robustness
 	$(PY) -m policies.report
 
