@@ -113,6 +113,8 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--runs", required=True, help="a sweep or a folder of run directories")
     p.add_argument("--method", required=True, choices=sorted(METHODS))
     p.add_argument("--baseline", default=TUNED_LOS, help="the yardstick (los:LOOKAHEAD_M,KP; default the tuned LOS)")
+    p.add_argument("--suite", default="full", choices=("full", "short", "tiny"),
+                   help="the suite to choose on (full; short and tiny for tests)")
     args = p.parse_args(argv)
     if not os.path.isdir(args.runs):
         raise InputError(f"--runs {args.runs!r}: expected a sweep or a folder of run directories")
@@ -120,7 +122,7 @@ def main(argv=None) -> list[dict]:
     if not runs:
         raise InputError(f"--runs {args.runs}: no run of method {args.method}")
     cfg = load_harness_config()
-    cases = suite_of("full", cfg)
+    cases = suite_of(args.suite, cfg)
     rows_baseline, _ = evaluate({"los": args.baseline}, cases, cfg)
     baseline = summarise(rows_baseline)[0]
     reports = [select_run(r, cases, cfg, baseline, rows_baseline) for r in runs]

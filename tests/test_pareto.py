@@ -40,9 +40,8 @@ def test_each_target_at_its_threshold(scale, ttt, tconv, vis, met):
 def test_the_tool_runs_end_to_end(tmp_path):
     """One learned 'method' (a fresh residual: it is LOS) and the config's LOS on the tiny suite: the plane,
     its tables, the targets."""
-    from tests.test_residual import fresh_residual
-
     from policies.export import export_model
+    from tests.test_residual import fresh_residual
 
     run = tmp_path / "runs" / "residual_los_s1"
     run.mkdir(parents=True)

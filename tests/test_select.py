@@ -1,0 +1,39 @@
+"""policies.select: each seed's checkpoint chosen on the suite by issue 28's five targets."""
+import json
+import os
+
+import pytest
+
+from policies import select
+
+
+def _targets(met):
+    return [{"met": m} for m in met]
+
+
+def test_the_latest_checkpoint_meeting_every_target_wins_else_the_most_met_then_the_closest():
+    summary = lambda xt: {"cross_track_mean_m": xt}
+    candidates = [(_targets([1, 1, 1, 1, 1]), summary(0.02), 300), (_targets([1, 1, 1, 1, 1]), summary(0.03), 500),
+                  (_targets([1, 1, 1, 1, 0]), summary(0.01), 900)]
+    assert max(candidates, key=lambda c: select.rank(*c))[2] == 500
+    partial = [(_targets([1, 1, 0, 1, 0]), summary(0.01), 300), (_targets([1, 1, 1, 1, 0]), summary(0.03), 500),
+               (_targets([1, 1, 1, 1, 0]), summary(0.02), 900)]
+    assert max(partial, key=lambda c: select.rank(*c))[2] == 900
+
+
+@pytest.mark.slow
+def test_select_exports_every_checkpoint_and_copies_the_chosen_one(tmp_path):
+    from policies import train
+
+    run = tmp_path / "runs" / "residual_los_s1"
+    train.main(["--method", "residual_los", "--timesteps", "4096", "--seed", "1", "--out", str(run), "--n-envs", "4",
+                "--checkpoint-every", "2048", "--no-export", "--threads", "1"])
+    reports = select.main(["--runs", str(tmp_path), "--method", "residual_los", "--suite", "tiny"])
+    assert len(reports) == 1
+    report = json.loads((run / "selection.json").read_text())
+    steps = [c["step"] for c in report["checkpoints"]]
+    assert len(steps) >= 2 and report["selected_step"] in steps
+    assert all(len(c["targets"]) == 5 and os.path.exists(c["onnx"]) for c in report["checkpoints"])
+    card = json.loads((run / "selected.json").read_text())
+    assert card["training"]["checkpoint_step"] == report["selected_step"] and card["method"] == "residual_los"
+    assert (run / "selected.onnx").stat().st_size > 0
