@@ -8,7 +8,7 @@ export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
 # make sim: the paper's circle experiment (x² + y² = 4 from (−0.25, 2.0)), the whole circle this time.
-SIM_CONTROLLER ?= $(if $(wildcard policies/hierarchical.onnx),policy,los)
+SIM_CONTROLLER ?= $(if $(wildcard policies/residual_los.onnx),policy,los)
 SIM_ARGS ?= --path circle:r=2 --start=-0.25,2.0,3.1416 --target-distance 12.2 --duration 70
 RUN_ROOT ?= runs
 PREFIX ?= /opt/snake-controller

@@ -48,7 +48,7 @@ pan:
 
 controller:
   kind: policy                   # policy | los | gait
-  policy_file: ../../policies/hierarchical.onnx
+  policy_file: ../../policies/residual_los.onnx   # the residual on LOS (docs/training.md); hierarchical.onnx beside it
   los: {lookahead_m: 0.2, kp: 0.25, kd_s: 0.0, commit_turn_rad: 2.4}  # tuned over the suite (docs/baselines.md);
   #   textbook Δ 1 m, kp 0.2; commit_turn_rad: heading error beyond which LOS keeps turning the way it turns
   gait_offset_rad: 0.0
