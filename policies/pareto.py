@@ -282,7 +282,7 @@ def plot(result: dict, png: str) -> None:
 
 # ------------------------------------------------------------------------------------------ harness subset
 HARNESS_FIGURES = ("marker_visible_frac", "reached_target", "converged", "cross_track_mean_m", "time_to_target_s",
-                   "final_state")
+                   "final_state", "deadline_misses")  # deadline misses: a loaded machine stalls the twins' ptys
 
 
 def harness_hard_starts(controllers: dict[str, str], suites: list[str], kept: list[dict] = ()) -> list[dict]:
@@ -305,7 +305,8 @@ def harness_hard_starts(controllers: dict[str, str], suites: list[str], kept: li
                 with tempfile.TemporaryDirectory(prefix="pareto-harness-") as root:  # MCAP telemetry: MBs a run
                     h = run_harness_case(spec, Setting("nominal", "nominal"), case, root)
                 out.append({"suite": suite, "controller": name, "case": case.name, "path": case.path,
-                            **{k: h.get(k) for k in HARNESS_FIGURES}})
+                            **{k: h.get(k) for k in HARNESS_FIGURES},
+                            "recoveries": (h.get("daemon") or {}).get("recoveries")})
                 print(f"harness {suite} {name} {case.name}: vis {h.get('marker_visible_frac')}, "
                       f"{h.get('final_state')}", file=sys.stderr, flush=True)
     return out
@@ -319,7 +320,7 @@ def harness_markdown(rows: list[dict]) -> list[str]:
     for r in rows:
         by.setdefault((r["suite"], r["case"], r["path"]), []).append(
             f"vis {_fmt(r['marker_visible_frac'], 2)}, {r['final_state']}, {_cm(r['cross_track_mean_m'])} cm, "
-            f"{_fmt(r['time_to_target_s'], 1)} s")
+            f"{_fmt(r['time_to_target_s'], 1)} s" + (f", {r['recoveries']} device recoveries" if r.get("recoveries") else ""))
     for (suite, case, path), cells in by.items():
         lines.append(f"| {SUITE_NAMES.get(suite, suite)} | {case} | `{path}` | " + " | ".join(cells) + " |")
     return lines
