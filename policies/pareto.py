@@ -306,7 +306,7 @@ def harness_hard_starts(controllers: dict[str, str], suites: list[str], kept: li
                     h = run_harness_case(spec, Setting("nominal", "nominal"), case, root)
                 out.append({"suite": suite, "controller": name, "case": case.name, "path": case.path,
                             **{k: h.get(k) for k in HARNESS_FIGURES},
-                            "recoveries": (h.get("daemon") or {}).get("recoveries")})
+                            "recoveries": sum(((h.get("daemon") or {}).get("recoveries") or {}).values())})
                 print(f"harness {suite} {name} {case.name}: vis {h.get('marker_visible_frac')}, "
                       f"{h.get('final_state')}", file=sys.stderr, flush=True)
     return out
