@@ -358,7 +358,8 @@ def main(argv=None) -> dict:
     result = assemble(rows, learned, suites)
     harness = {k: v for k, _, v in (h.partition("=") for h in args.harness)}
     kept = reused_harness(args.out) if args.reuse else []
-    result["harness"] = harness_hard_starts(harness, suites, kept) if harness else []
+    # without --harness, --reuse keeps the earlier harness rows as they are
+    result["harness"] = harness_hard_starts(harness, suites, kept) if harness else kept
     meta = {"runs": len(rows), "wall_s": time.perf_counter() - t0, "workers": args.workers,
             "load": " ".join(f"{v:.1f}" for v in os.getloadavg()) + " (1/5/15-min load average at the end, 2 cores)"}
     write_outputs(args.out, rows, result, meta)
