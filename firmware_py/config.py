@@ -113,12 +113,15 @@ class TaskCfg:
     # target it never reaches (sim_harness/soak.py, sim_harness/localization_vs_baseline.py)
     target_distance_m: float = _f(0.1, 100_000.0)
     goal_tolerance_m: float = _f(0.0, 5.0)
+    # the goal rule (firmware_py/paths.py): the robot joins the path within this of it, and only path followed
+    # within it counts towards the target distance
+    join_band_m: float = _f(0.02, 2.0, default=0.2)
 
 
 @dataclass(frozen=True, kw_only=True)
 class ObservationCfg:
     d_e_clip_m: float = _f(0.1, 100.0)
-    layout: str = _f(choices=("paper", "heading_preview"), default="paper")  # what the envs train with
+    layout: str = _f(choices=("paper", "heading_preview", "residual_los"), default="paper")  # what the envs train with
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -4,7 +4,8 @@
     r_p = c_p                              if |d_p| < d1
           c_p·exp((d1 − |d_p|)/λ)          if d1 ≤ |d_p| ≤ d2      (the paper has λ = 1 m)
           0                                if |d_p| > d2
-    r_e = c_e·(d_e,t − d_e,t+1)            progress towards the target point, along the path
+    r_e = c_e·(d_e,t − d_e,t+1)            progress towards the target point, along the path (the goal
+                                           rule's: path followed within the join band, firmware_py/paths.py)
     p_h = c_h  if |φ¹_{t+1} − φ¹_t| ≥ φ*, else 0
 
 The paper calls c_h "a negative constant" and subtracts p_h, which would reward head swings; we take
@@ -74,7 +75,9 @@ def path_reward(params: RewardParams, d_p_next_m):
 
 def reward_terms_batch(params: RewardParams, d_p_next_m, d_e_m, d_e_next_m, head_cmd_rad, head_cmd_next_rad,
                        step_s: float = 0.1, reached=False) -> dict[str, np.ndarray]:
-    """Every term for N robots at once (arrays [N]); `reward` is their sum."""
+    """Every term for N robots at once (arrays [N]); `reward` is their sum. The progress d_e − d_e′ is the
+    goal rule's (path followed within the join band), so before the join neither r_e nor the speed-gated r_p
+    pays: the way to earn is to join the path, then follow it."""
     progress = np.asarray(d_e_m, dtype=float) - np.asarray(d_e_next_m, dtype=float)
     r_p = path_reward(params, np.asarray(d_p_next_m, dtype=float))
     if params.r_p_full_speed_m_s > 0:  # no pay for standing on the path: the loophole of eq. 10

@@ -50,7 +50,8 @@ OUT_DIR = os.path.join(REPORTS_DIR, "robustness")
 EXIT_INPUT = 2
 CAMERA_SEED = 15  # the camera model's phase and noise per case (seed_camera)
 
-DEFAULT_SPECS = {
+DEFAULT_SPECS = {  # the first one present also runs the harness subset
+    "residual_los": os.path.join(POLICIES_DIR, "residual_los.onnx"),
     "randomized": os.path.join(POLICIES_DIR, "hierarchical_randomized.onnx"),
     "nominal": os.path.join(POLICIES_DIR, "hierarchical.onnx"),
     "los": "los",
@@ -73,7 +74,8 @@ COMBINED = {  # name → the knobs it sets to their hard edge
 }
 
 # the issue's targets (robustness report)
-CROSS_TRACK_RATIO_MAX = 1.5  # × the same controller's nominal figure
+CROSS_TRACK_RATIO_MAX = 1.5  # × the same controller's nominal figure (issue 15, edges)
+LOS_RATIO_MAX = 1.1  # × LOS's figure under the same setting (issue 28, edges and combined settings)
 HARNESS_AGREEMENT_MAX = 0.20  # relative difference, harness against environment
 TARGET_FIGURES = ("cross_track_mean_m", "convergence_time_s", "progress_m")
 
@@ -219,8 +221,9 @@ def summarise(rows: list[dict], settings: list[Setting]) -> list[dict]:
 
 
 def target_checks(summary: list[dict], policy: str, baseline: str | None) -> list[dict]:
-    """The issue's targets for `policy` under every perturbed setting: converges on every run; cross-track after
-    convergence ≤ 1.5 × its nominal figure and ≤ the baseline's (tuned LOS) under the same setting."""
+    """The targets for `policy` under every perturbed setting: converges on every run; cross-track after
+    convergence ≤ 1.5 × its nominal figure (issue 15) and ≤ 1.1 × the baseline's (tuned LOS) under the same
+    setting (issue 28)."""
     base = {s["setting"]: s for s in summary if s["controller"] == baseline}
     out = []
     for s in summary:
@@ -233,7 +236,7 @@ def target_checks(summary: list[dict], policy: str, baseline: str | None) -> lis
             "all_converged": s["converged_frac"] == 1.0,
             "within_ratio": ratio is not None and ratio <= CROSS_TRACK_RATIO_MAX,
             # LOS converging on no run at all leaves nothing to beat: counted as met if the policy has a figure
-            "not_worse_than_los": mine is not None and (los is None or mine <= los),
+            "within_los": mine is not None and (los is None or mine <= LOS_RATIO_MAX * los),
         })
     return out
 
@@ -244,11 +247,10 @@ def _verdict(ok: bool) -> str:
 
 
 def targets_markdown(summary: list[dict], policies: list[str], baseline: str | None) -> list[str]:
-    lines = ["## The issue's targets", "",
-             (f"At every edge setting the policy converges on every run; its cross-track after convergence is "
-             f"≤ {CROSS_TRACK_RATIO_MAX:g} × its nominal figure and ≤ {baseline or 'LOS'}'s under the same "
-             "setting. Combined settings are shown too but are beyond the targets (they count in no verdict)."),
-             ""]
+    lines = ["## The issues' targets", "",
+             (f"Issue 28: at every edge and combined setting the policy converges on every run and its cross-track "
+              f"after convergence is ≤ {LOS_RATIO_MAX:g} × {baseline or 'LOS'}'s under the same setting. Issue 15 "
+              f"(edges only): ≤ {CROSS_TRACK_RATIO_MAX:g} × its own nominal figure."), ""]
     for name in policies:
         checks = target_checks(summary, name, baseline)
         edges = [c for c in checks if c["group"] == "edge"]
@@ -257,19 +259,22 @@ def targets_markdown(summary: list[dict], policies: list[str], baseline: str | N
         if nominal:  # the yardstick of the ratio, and whether the suite is hard for it even unperturbed
             lines += [(f"Nominal: converged on {nominal['converged_frac']:.0%} of the runs, cross-track after "
                       f"convergence {_fmt(nominal['cross_track_converged_m'])} m."), ""]
-        for key, what in (("all_converged", "converges on every run at every edge"),
-                          ("within_ratio", f"cross-track ≤ {CROSS_TRACK_RATIO_MAX:g} × nominal at every edge"),
-                          ("not_worse_than_los", f"cross-track ≤ {baseline}'s at every edge")):
-            if key == "not_worse_than_los" and baseline is None:
+        for key, what, among in (("all_converged", "converges on every run at every edge and combined setting", checks),
+                                 ("within_los", (f"cross-track ≤ {LOS_RATIO_MAX:g} × {baseline}'s at every edge and "
+                                                "combined setting"), checks),
+                                 ("within_ratio", f"cross-track ≤ {CROSS_TRACK_RATIO_MAX:g} × nominal at every edge",
+                                  edges)):
+            if key == "within_los" and baseline is None:
                 continue
-            failing = [c["setting"] for c in edges if not c[key]]
-            detail = f" (fails at {len(failing)} of {len(edges)}: {', '.join(failing)})" if failing else ""
-            lines.append(f"- {what}: {_verdict(bool(edges) and not failing)}{detail}")
-        lines += ["", "| setting | converged on every run | ≤ 1.5 × nominal | ≤ LOS |", "|---|---|---|---|"]
+            failing = [c["setting"] for c in among if not c[key]]
+            detail = f" (fails at {len(failing)} of {len(among)}: {', '.join(failing)})" if failing else ""
+            lines.append(f"- {what}: {_verdict(bool(among) and not failing)}{detail}")
+        lines += ["", (f"| setting | converged on every run | ≤ {CROSS_TRACK_RATIO_MAX:g} × nominal | "
+                      f"≤ {LOS_RATIO_MAX:g} × LOS |"), "|---|---|---|---|"]
         for c in checks:
             label = c["setting"] + (" (combined)" if c["group"] == "combined" else "")
             lines.append(f"| {label} | {_fmt(c['all_converged'])} | {_fmt(c['within_ratio'])} | "
-                         f"{_fmt(c['not_worse_than_los']) if baseline else '–'} |")
+                         f"{_fmt(c['within_los']) if baseline else '–'} |")
         lines.append("")
     return lines
 
@@ -329,8 +334,8 @@ def write_report(out_dir: str, rows, summary, controllers, settings, cases, harn
     write_csv(os.path.join(out_dir, "robustness_summary.csv"), summary)
     if harness_pairs:
         write_csv(os.path.join(out_dir, "harness_subset.csv"), harness_pairs)
-    baseline = next((n for n, spec in controllers.items() if spec == "los"), None)
-    policies = [n for n, spec in controllers.items() if spec != "los"]
+    baseline = "los" if "los" in controllers else next((n for n, spec in controllers.items() if spec == "los"), None)
+    policies = [n for n, spec in controllers.items() if spec != "los" and not spec.startswith("los:")]  # yardsticks
     checks = {name: target_checks(summary, name, baseline) for name in policies}
     with open(os.path.join(out_dir, "robustness_summary.json"), "w") as f:
         strict_json.dump({"summary": summary, "targets": checks, "harness_subset": harness_pairs,
@@ -462,8 +467,9 @@ def compare_harness(name: str, spec: str, pairs, rows: list[dict]) -> list[dict]
 
 # ------------------------------------------------------------------------------------------------- CLI
 def parse_controllers(items: list[str] | None) -> dict[str, str]:
-    """NAME=SPEC (SPEC 'los', FILE.onnx or stochastic:RUN_DIR), or NAME alone: randomized, nominal, los, or a
-    shipped method (policies/NAME.onnx). Default: the randomised policy if it is here, the nominal one, LOS."""
+    """NAME=SPEC (SPEC 'los', 'los:LOOKAHEAD_M,KP', FILE.onnx or stochastic:RUN_DIR), or NAME alone: randomized, nominal, los, or a
+    shipped method (policies/NAME.onnx). Default: the residual on LOS and the randomised policy if they are here,
+    the nominal one, LOS."""
     if not items:
         return {n: s for n, s in DEFAULT_SPECS.items() if s == "los" or os.path.exists(s)}
     out = {}
@@ -472,7 +478,7 @@ def parse_controllers(items: list[str] | None) -> dict[str, str]:
         if not name:
             raise InputError(f"--controller: expected NAME[=SPEC], got {item!r}")
         spec = spec if sep else DEFAULT_SPECS.get(name, os.path.join(POLICIES_DIR, f"{name}.onnx"))
-        if spec != "los" and not spec.startswith("stochastic:") and not os.path.exists(spec):
+        if spec != "los" and not spec.startswith(("stochastic:", "los:")) and not os.path.exists(spec):
             raise InputError(f"--controller {item}: no such policy file {spec}")
         out[name] = spec
     return out

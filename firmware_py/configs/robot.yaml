@@ -57,7 +57,7 @@ pan:
 
 controller:
   kind: policy                   # policy | los | gait
-  policy_file: ../../policies/hierarchical.onnx
+  policy_file: ../../policies/residual_los.onnx   # the residual on LOS (docs/training.md); hierarchical.onnx beside it
   los: {lookahead_m: 0.2, kp: 0.25, kd_s: 0.0, commit_turn_rad: 2.4}  # tuned over the suite (docs/baselines.md);
   #   textbook Δ 1 m, kp 0.2; commit_turn_rad: heading error beyond which LOS keeps turning the way it turns
   gait_offset_rad: 0.0
@@ -66,6 +66,7 @@ task:
   path: "line:y=0"
   target_distance_m: 5.0         # arc length from the start's closest point to the target point
   goal_tolerance_m: 0.10
+  join_band_m: 0.2               # joined within this of the path; only path followed within it counts (docs/conventions.md)
 
 observation:
   d_e_clip_m: 5.0

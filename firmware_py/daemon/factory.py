@@ -23,7 +23,7 @@ from firmware_py.localization.worker import LocalizationWorker
 
 def policy_expectation(cfg: Config) -> Expectation:
     return expectation_from(cfg.gait, cfg.rates.tick_hz, cfg.rates.policy_period_s,
-                            cfg.observation.d_e_clip_m)
+                            cfg.observation.d_e_clip_m, cfg.controller.los)
 
 
 def build_controller(cfg: Config, kind: str | None = None, policy_file: str | None = None) -> Controller:

@@ -6,9 +6,10 @@ import numpy as np
 
 from firmware_py.config import Config
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
+from firmware_py.controllers.los import LineOfSight
 from firmware_py.daemon.head_track import STILL, GaitInput
 from firmware_py.gait import start_ramp
-from firmware_py.observation import build_observation, tangent_ahead
+from firmware_py.observation import build_observation, layout, tangent_ahead
 from firmware_py.paths import PathState, PathTracker, parse_path
 
 
@@ -16,11 +17,13 @@ class PathFollower:
     def __init__(self, cfg: Config):
         self.cfg, self.gait = cfg, cfg.gait
         self.ticks_per_policy = cfg.ticks_per_policy_step
-        self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m)
+        self.tracker = PathTracker(parse_path(cfg.task.path), cfg.task.target_distance_m, cfg.task.join_band_m)
         self.started = False  # the task starts where the robot first knows where it is
         self.output = ControlOutput(gait_offset_rad=0.0)
         self.path_state: PathState | None = None
         self.t0_s, self.tick0 = 0.0, 0
+        # the daemon's own LOS on its own estimate: the φ_LOS feature of a residual policy's observation
+        self.los = LineOfSight(cfg.controller.los) if cfg.controller.los is not None else None
 
     def start(self, t_s: float, tick: int, head_xy_m: np.ndarray, controller: Controller) -> None:
         """(Re)enter FOLLOW: the gait's clock restarts, the task only the first time."""
@@ -28,6 +31,8 @@ class PathFollower:
             self.tracker.reset(np.asarray(head_xy_m, dtype=float))
             self.started = True
         controller.reset()
+        if self.los is not None:
+            self.los.reset()
         self.t0_s, self.tick0 = t_s, tick
 
     def policy_due(self, tick: int) -> bool:
@@ -47,9 +52,13 @@ class PathFollower:
     def act(self, t_s: float, controller: Controller, head_yaw_rad: float, joint_cmd_rad: np.ndarray) -> None:
         """One policy step: the observation of the path state, the controller's output (checked finite)."""
         ps = self.path_state
+        los_rad = 0.0
+        if layout(controller.obs_layout).needs_los:
+            los_inp = ControlInput(t_s - self.t0_s, np.zeros(0, np.float32), ps, head_yaw_rad, joint_cmd_rad.copy())
+            los_rad = self.los.act(los_inp).gait_offset_rad
         obs = build_observation(ps.d_p_m, ps.d_e_m, joint_cmd_rad, self.cfg.observation.d_e_clip_m,
                                 controller.obs_layout, head_yaw_rad, ps.tangent_yaw_rad,
-                                tangent_ahead(self.tracker.path, ps.s_m))
+                                tangent_ahead(self.tracker.path, ps.s_m), los_rad)
         inp = ControlInput(t_s - self.t0_s, obs, ps, head_yaw_rad, joint_cmd_rad.copy())
         self.output = controller.act(inp).check_finite()
 
