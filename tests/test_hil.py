@@ -114,8 +114,10 @@ def test_maestro_targets_and_a_report_that_disagrees(tmp_path):
             angles = proxy.watcher.angles_rad(JOINT_CALS)
             assert angles[3] == pytest.approx(0.72, abs=0.001)  # the command, until the board is polled
             assert bus.read_pulse_us(3) == 2000.0
-            angles = proxy.watcher.angles_rad(JOINT_CALS)
-            assert angles[3] == pytest.approx(500 / JOINT_CALS[3].us_per_rad, abs=0.001)  # what the board reports
+            reported = 500 / JOINT_CALS[3].us_per_rad  # what the board reports; the proxy's thread decodes the
+            # reply after forwarding it, so on a loaded machine the watcher may be a moment behind the driver
+            assert _wait_for(lambda: abs(proxy.watcher.angles_rad(JOINT_CALS)[3] - reported) <= 0.001), \
+                proxy.watcher.angles_rad(JOINT_CALS)
             bus.close()
         finally:
             proxy.close()

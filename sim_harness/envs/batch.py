@@ -24,8 +24,8 @@ import numpy as np
 from mujoco import rollout
 
 from firmware_py.config import Config
-from firmware_py.gait import clip_joint_angles, gait_angles_batch, start_ramp
 from firmware_py.controllers.los import LosBatch
+from firmware_py.gait import clip_joint_angles, gait_angles_batch, start_ramp
 from firmware_py.localization.board_view import BoardGeometry, BoardView, board_view
 from firmware_py.localization.marker_map import load_marker_map
 from firmware_py.observation import PREVIEW_M, build_observations, layout
