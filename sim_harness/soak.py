@@ -20,9 +20,10 @@ import tempfile
 
 from firmware_py import strict_json
 from firmware_py.cli_args import OneLineParser, float_in
-from firmware_py.config import HarnessCfg, load_config
+from firmware_py.config import load_config
 from sim_harness.analysis.load import load_run
 from sim_harness.analysis.summary import summarize
+from sim_harness.config import HarnessCfg
 from sim_harness.harness import DEFAULT_CONFIG, Harness, with_overrides
 
 PAGE_MB = os.sysconf("SC_PAGE_SIZE") / 1e6
