@@ -99,7 +99,8 @@ def config_tree(tmp_path: Path, rig: SimRig, direction: int = 1) -> Path:
         text = text.replace("zero_ticks: 512, direction: 1,", f"zero_ticks: 512, direction: {direction},")
     (d / "robot.yaml").write_text(text)
     (tmp_path / "policies").mkdir()
-    (tmp_path / "policies" / "hierarchical.onnx").write_bytes(b"")  # only its existence is checked
+    shipped = yaml.safe_load((ROOT / "firmware_py" / "configs" / "robot.yaml").read_text())["controller"]["policy_file"]
+    (tmp_path / "policies" / Path(shipped).name).write_bytes(b"")  # the policy robot.yaml names: only its existence is checked
     write_intrinsics(str(d / "intrinsics_d435i_640x480.yaml"), rig.intrinsics)
     (d / "markers_arena.yaml").write_text(yaml.safe_dump(JIG_MAP))
     return d / "robot.yaml"

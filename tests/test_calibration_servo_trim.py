@@ -32,7 +32,8 @@ def config_tree(tmp_path: Path) -> Path:
     for name in ("robot.yaml", "intrinsics_d435i_640x480.yaml", "markers_arena.yaml"):
         (d / name).write_text((ROOT / "firmware_py" / "configs" / name).read_text())
     (tmp_path / "policies").mkdir()
-    (tmp_path / "policies" / "hierarchical.onnx").write_bytes(b"")  # only its existence is checked
+    shipped = yaml.safe_load((ROOT / "firmware_py" / "configs" / "robot.yaml").read_text())["controller"]["policy_file"]
+    (tmp_path / "policies" / Path(shipped).name).write_bytes(b"")  # the policy robot.yaml names: only its existence is checked
     return d / "robot.yaml"
 
 

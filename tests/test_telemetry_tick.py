@@ -8,7 +8,7 @@ from tests.test_foxglove import validate
 
 
 def message(**overrides):
-    values = {"t_s": 2.0, "tick": 100, "state": "follow", "frame_id": 17, "detection_ids": [3],
+    values = {"t_s": 2.0, "tick": 100, "state": "follow", "frame_id": 17, "located_frame_id": 16, "detection_ids": [3],
               "fix": HeadFix(3, 1.95, 0.1),
               "head": HeadEstimateNow(0.5, -0.2, 0.12, 0.05, 0.013, 0.004), "pan_cmd_rad": 0.3, "pan_meas_rad": 0.29,
               "controller_kind": "policy", "d_p_m": 0.1, "d_e_m": 3.9, "phi_o_rad": -0.05,

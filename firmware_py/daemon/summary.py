@@ -56,6 +56,7 @@ def tick_record(d, t_s: float, compute_s: float, deadline_miss: bool) -> dict:
     fix, ps, head = d.fix, d.path_state, d.head_pose(t_s)
     return tick_message(
         t_s=t_s, tick=d.tick_index, state=d.sm.state.value, frame_id=d.frame_id,
+        located_frame_id=None if d.located is None else d.located.frame.frame_id,
         detection_ids=d.loc.last_detection_ids(),
         fix=None if fix is None else HeadFix(fix.marker_id, fix.stamp_s, fix.yaw_rad),
         head=None if head is None else HeadEstimateNow(head.x_m, head.y_m, head.yaw_rad, head.age_s, head.sigma_xy_m,

@@ -40,7 +40,8 @@ TICK_SCHEMA = {
         "new_fix": {"type": "boolean", "description": "a new marker fix arrived on this tick"},
         "frame_id": {"type": ["integer", "null"], "description": "camera frame consumed this tick; null: none new"},
         "detections": _obj(
-            "marker detections of the frame consumed this tick",
+            "marker detections of the frame whose localisation result the loop took this tick",
+            frame_id=INT,  # that frame (null: no result taken this tick; the worker's lag behind /tick frame_id)
             count=INT,
             ids=_arr(INT, "tag ids seen"),
             used_id=INT,  # the marker the head pose came from

@@ -24,13 +24,16 @@ class HeadEstimateNow:
     sigma_yaw_rad: float
 
 
-def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, detection_ids: list,
+def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, located_frame_id: int | None,
+                 detection_ids: list,
                  fix: HeadFix | None, head: HeadEstimateNow | None, pan_cmd_rad: float,
                  pan_meas_rad: float | None, controller_kind: str, d_p_m: float | None, d_e_m: float | None,
                  phi_o_rad: float, joint_cmd_rad: list, compute_s: float, period_s: float, deadline_miss: bool,
                  policy_step: bool, new_fix: bool) -> dict:
-    """`policy_step`: a policy step ran on this tick (the target check, then controller.act); `new_fix`: a new
-    marker fix arrived on this tick."""
+    """`frame_id`: the frame handed to localisation on this tick; `located_frame_id`: the frame whose result the
+    loop took on this tick (the worker's results arrive a tick or more after their frame; None: none taken), the
+    one `detection_ids` and a new fix come from. `policy_step`: a policy step ran on this tick (the target check,
+    then controller.act); `new_fix`: a new marker fix arrived on this tick."""
     return {
         "t_s": t_s,
         "tick": tick,
@@ -38,7 +41,7 @@ def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, det
         "policy_step": bool(policy_step),
         "new_fix": bool(new_fix),
         "frame_id": frame_id,
-        "detections": {"count": len(detection_ids), "ids": detection_ids,
+        "detections": {"frame_id": located_frame_id, "count": len(detection_ids), "ids": detection_ids,
                        "used_id": None if fix is None else fix.marker_id,
                        "fix_age_s": None if fix is None else t_s - fix.stamp_s},
         "head_pose": _head_pose(t_s, fix, head),

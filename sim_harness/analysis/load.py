@@ -152,7 +152,8 @@ class Series:
     pan_meas: np.ndarray
     det_count: np.ndarray
     fix_age: np.ndarray
-    has_frame: np.ndarray  # bool
+    has_frame: np.ndarray  # bool: a frame was handed to localisation on the tick
+    located: np.ndarray  # bool: a localisation result (the tick's detections) was taken on the tick
     new_fix: np.ndarray  # bool: the localizer returned a new fix this tick (/tick new_fix)
     compute_ms: np.ndarray
     period_ms: float
@@ -178,6 +179,14 @@ def _period_ms(ticks: list[dict], cfg: Config) -> float:
     return float(np.nanmedian(period)) if np.isfinite(period).any() else 1e3 / cfg.rates.tick_hz
 
 
+def _located(ticks: list[dict]) -> np.ndarray:
+    """[ticks] bool: a localisation result was taken on the tick (its detections are the tick's). Logs from
+    before the worker (no detections.frame_id) located each frame on the tick that handed it over."""
+    if not any("frame_id" in (m.get("detections") or {}) for m in ticks):
+        return np.array([m.get("frame_id") is not None for m in ticks], dtype=bool)
+    return np.array([(m.get("detections") or {}).get("frame_id") is not None for m in ticks], dtype=bool)
+
+
 def series_of(run: Run) -> Series:
     ticks, truth = run.ticks, run.truth
     return Series(
@@ -191,6 +200,7 @@ def series_of(run: Run) -> Series:
         det_count=field_of(ticks, "detections.count"),
         fix_age=field_of(ticks, "detections.fix_age_s"),
         has_frame=np.array([m.get("frame_id") is not None for m in ticks], dtype=bool),
+        located=_located(ticks),
         new_fix=tick_flag(run, "new_fix"),
         compute_ms=field_of(ticks, "timing.compute_ms"),
         period_ms=_period_ms(ticks, run.config),

@@ -109,7 +109,7 @@ def _pan_axis(ax, s: Series) -> None:
 def _detections_axis(ax, s: Series, cfg: Config) -> None:
     from matplotlib.ticker import MaxNLocator  # noqa: PLC0415 - matplotlib: heavy, optional (see pyplot())
 
-    ax.step(s.t[s.has_frame], s.det_count[s.has_frame], where="post", color="tab:gray", lw=1.0,
+    ax.step(s.t[s.located], s.det_count[s.located], where="post", color="tab:gray", lw=1.0,
             label="markers detected per frame")
     ax.set_ylabel("markers detected (count)")
     ax.set_ylim(bottom=-0.2)

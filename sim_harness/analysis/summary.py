@@ -100,7 +100,7 @@ def _figures(s: Series, main: Trajectory | None, head_steps: np.ndarray, tick_s:
     est_xy = estimate_at_truth(s, tick_s) if main is not None and s.truth_t.size else None
     figures = run_summary(main.t_s if main else [], main.xy if main else [], head_steps,
                           track=main.track if main else None, est_xy=est_xy, reached_target=reached,
-                          pan_rad=pan, marker_seen=s.det_count[s.has_frame] > 0)
+                          pan_rad=pan, marker_seen=s.det_count[s.located] > 0)
     if est_xy is None:
         figures.update(dict.fromkeys(LOCALIZATION_KEYS))
     return figures
