@@ -55,6 +55,9 @@ def test_k_1_stretches_nothing_and_k_below_1_is_refused():
             ComputeStretch(bad)
 
 
+SPIN_SWITCH_INTERVAL_S = 3.0
+
+
 @pytest.mark.parametrize(("spin", "others_run"), [(spin_releasing_gil, True), (spin_holding_gil, False)])
 def test_a_c_stage_spins_without_the_gil_and_a_python_stage_with_it(spin, others_run):
     """Another thread runs Python during a spin that releases the GIL (as beside pupil-apriltags' C), and does
@@ -67,13 +70,18 @@ def test_a_c_stage_spins_without_the_gil_and_a_python_stage_with_it(spin, others
             counted[0] += 1
 
     old = sys.getswitchinterval()
+    # A spin holding the GIL: no forced hand-over during it (0.1 s of CPU, well under the interval of wall time
+    # even on a loaded machine); set before the other thread starts, so its wait for the GIL already counts the
+    # long interval (set after, a wait begun at the default 5 ms would still force a switch). A spin releasing
+    # it keeps the default: each of its C calls takes the GIL back, which a long interval would delay.
+    if not others_run:
+        sys.setswitchinterval(SPIN_SWITCH_INTERVAL_S)
     other = threading.Thread(target=count)
-    other.start()
-    started.wait()
-    sys.setswitchinterval(1.0)  # no forced hand-over of the GIL during the spin (0.2 s)
     try:
+        other.start()
+        started.wait()
         before = counted[0]
-        spin(0.2)
+        spin(0.1)
         during = counted[0] - before
     finally:
         sys.setswitchinterval(old)
