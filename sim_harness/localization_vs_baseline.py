@@ -51,11 +51,11 @@ class _Recording:
     def __init__(self, inner, log: LocalizerCalls):
         self._inner, self._log = inner, log
 
-    def locate(self, frame, pan_angle_at_capture_rad, followed_id, head_yaw_prior=None, stretch=None):
+    def locate(self, frame, pan_angle_at_capture_rad, followed_id, head_yaw_prior=None, stretch=None, prior=None):
         self._log.calls.append(("locate", frame.image.copy(), float(pan_angle_at_capture_rad), float(frame.stamp_s),
-                                followed_id))
+                                followed_id, prior))
         t0 = time.perf_counter()
-        out = self._inner.locate(frame, pan_angle_at_capture_rad, followed_id, head_yaw_prior, stretch)
+        out = self._inner.locate(frame, pan_angle_at_capture_rad, followed_id, head_yaw_prior, stretch, prior)
         self._log.update_ms.append((time.perf_counter() - t0) * 1e3)
         return out
 
@@ -96,14 +96,14 @@ def _replay(ours, baseline, log: LocalizerCalls, stretch: ComputeStretch) -> dic
     t_ours, t_base, corner_diff, pose_dxy, pose_dyaw = [], [], [], [], []
     only_base = only_ours = both = full_scans = 0
     n = 0
-    for _, image, pan, stamp, followed_id in log.calls:
+    for _, image, pan, stamp, followed_id, prior in log.calls:
         frame = Frame(image=image, stamp_s=stamp, frame_id=n)
         shadow = copy.deepcopy(ours.estimator)  # the estimator as it was before this frame
         if n % 2 == 0:
             base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
-            located, to = _time(ours.locate, frame, pan, followed_id, None, stretch)
+            located, to = _time(ours.locate, frame, pan, followed_id, None, stretch, prior)
         else:
-            located, to = _time(ours.locate, frame, pan, followed_id, None, stretch)
+            located, to = _time(ours.locate, frame, pan, followed_id, None, stretch, prior)
             base_dets, tb = _time(_detect_full_frame, baseline, image, camera_params, size)
         pose = ours.take(located).fix
         n += 1
@@ -118,7 +118,7 @@ def _replay(ours, baseline, log: LocalizerCalls, stretch: ComputeStretch) -> dic
         corner_diff += [float(np.max(np.abs(mine[i].corners_px - theirs[i]))) for i in mine.keys() & theirs.keys()]
         # the pose the same estimator state gives from the full frame's detections
         full = ours.detector.detect(image, intr, size, estimate_pose=False)
-        ref = shadow.update(full, pan, stamp, followed_id=followed_id)
+        ref = shadow.update(full, pan, stamp, followed_id=followed_id, prior=prior)
         if pose is not None and ref is not None:
             pose_dxy.append(math.hypot(pose.x_m - ref.x_m, pose.y_m - ref.y_m))
             pose_dyaw.append(abs(wrap_angle(pose.yaw_rad - ref.yaw_rad)))

@@ -95,11 +95,11 @@ def measured_costs(cfg, calls: LocalizerCalls, passes: int = 3) -> tuple[list, n
         loc = build_localizer(cfg)
         loc.warm_up()
         these = []
-        for n, (_, image, pan, stamp, followed_id) in enumerate(calls.calls):
+        for n, (_, image, pan, stamp, followed_id, _prior) in enumerate(calls.calls):
             these.append(loc.take(loc.locate(Frame(image=image, stamp_s=stamp, frame_id=n), pan, followed_id)))
         loc.roi_tracking = False  # the same frames searched whole (the cost of a full scan, which tracking avoids)
         loc.estimator.reset()
-        for n, (_, image, pan, stamp, followed_id) in enumerate(calls.calls):
+        for n, (_, image, pan, stamp, followed_id, _prior) in enumerate(calls.calls):
             these.append(loc.locate(Frame(image=image, stamp_s=stamp, frame_id=n), pan, followed_id))
         loc.close()
         rows = [(r.detect_s * 1e3, r.pose_s * 1e3) for r in these]
