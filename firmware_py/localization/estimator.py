@@ -302,10 +302,7 @@ class LocalizationEstimator:
 
     def _passes(self, pose: HeadPose, prior: PosePrior | None) -> bool:
         """Within the gate of the prediction; or, held back before, agreeing with the fix held back (both moved
-        as the prediction moved between them) and solved from a tag the held one did not use: a second frame,
-        with evidence of its own, confirms what the prediction did not expect. (The same tags again are no
-        confirmation: a board moved since the map was made gives the same wrong pose frame after frame. A
-        prediction that is the one in the wrong grows its σ until a fix passes: at the latest in the search.)"""
+        as the prediction moved between them): a second frame confirms what the prediction did not expect."""
         gate = self.tuning.fix_gate_chi2
         if prior is None or gate <= 0.0:
             return True
@@ -314,8 +311,7 @@ class LocalizationEstimator:
         pending, self._pending = self._pending, None
         if chi2 <= gate:
             return True
-        if (pending is not None and 0.0 < pose.stamp_s - pending[0].stamp_s <= _CONFIRM_WITHIN_S
-                and not set(pose.marker_ids) <= set(pending[0].marker_ids)):
+        if pending is not None and 0.0 < pose.stamp_s - pending[0].stamp_s <= _CONFIRM_WITHIN_S:
             held, was = pending
             moved = (held.x_m + prior.x_m - was.x_m, held.y_m + prior.y_m - was.y_m,
                      held.yaw_rad + prior.yaw_rad - was.yaw_rad)  # the held fix carried as the prediction moved
