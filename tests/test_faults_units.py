@@ -1,6 +1,7 @@
 """Fault injection below the harness: the spec parser, the CLI's exit code, the Maestro's CRC mode in driver
 and twin, replugging a twin, byte corruption, the AX twin's packet timeout, the camera twin's hooks, and the
 daemon's frozen-camera rule with in-process fakes."""
+import dataclasses
 import os
 import subprocess
 import sys
@@ -242,6 +243,10 @@ def test_daemon_treats_identical_frames_as_no_frame(tmp_path):
     from tests.test_daemon import make, run_for
 
     d, clock, cam, _pan, joints, rec = make(tmp_path)
+    # The scene is a still robot while the daemon predicts the gait's motion: after the freeze the search
+    # starts where the prediction puts the board, off the still scene's, and comes round to it (a full sweep
+    # at 1 rad/s): time for that, not the fake's 1 s
+    d.cfg = d.cfg.replace(startup=dataclasses.replace(d.cfg.startup, acquire_timeout_s=8.0))
     run_for(d, clock, 2.0)
     assert d.sm.state == State.FOLLOW
     cam.frozen = True
@@ -250,5 +255,8 @@ def test_daemon_treats_identical_frames_as_no_frame(tmp_path):
     assert d.summary()["frozen_frames"] >= 15 and d.summary()["faults_seen"]["camera_frozen"] >= 15
     assert rec.faults[0]["event"] == "fault_seen" and rec.faults[0]["kind"] == "camera_frozen"
     cam.frozen = False
-    run_for(d, clock, 0.3)
+    for _ in range(8 * round(d.cfg.rates.tick_hz)):
+        if d.sm.state == State.FOLLOW:
+            break
+        run_for(d, clock, 1.0 / d.cfg.rates.tick_hz)
     assert d.sm.state == State.FOLLOW and any(f["event"] == "fault_cleared" for f in rec.faults)

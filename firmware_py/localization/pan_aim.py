@@ -85,6 +85,8 @@ class PanAim:
         # one that was seen but gave no fix, which only an accepted fix lifts)
         self._refused: dict[int, tuple[float, bool]] = {}
         self._look: tuple[float, list[int]] | None = None  # (start, boards) of the look sweep in progress
+        # the bearing the look sweep was centred on last (where the board should be): the search turns that way
+        self._look_centre_rad: float | None = None
         self.followed_id: int | None = None
         self.last_cmd_rad: float | None = None
         self._drift_rad_s = 0.0  # the aim's command rate, smoothed (DRIFT_TAU_S): the sweep starts that way
@@ -147,7 +149,7 @@ class PanAim:
             side = self.last_cmd_rad if self.last_cmd_rad else target  # never swing it round the front
             target = math.copysign(lim, side)
         self._track_drift(t_s, target)
-        self._sweep_from = self._look = None
+        self._sweep_from = self._look = self._look_centre_rad = None
         return self._sent(target)
 
     def look(self, t_s: float, head_yaw_rad: float, head_xy_m: Sequence[float], sigma_xy_m: float,
@@ -169,7 +171,9 @@ class PanAim:
         while e >= legs[k]:
             e, k = e - legs[k], k + 1
         offset = search_pan_angle(e, 0.0, 1, self.look_sweep_rad_s, spans[k])
-        target = wrap_angle(self.aim_yaw(self.marker_map.get(ids[k]), here) - head_yaw_rad) + offset
+        centre = wrap_angle(self.aim_yaw(self.marker_map.get(ids[k]), here) - head_yaw_rad)
+        self._look_centre_rad = float(centre)
+        target = centre + offset
         self._sweep_from = None
         return self._sent(float(np.clip(target, -self.limit_rad, self.limit_rad)))
 
@@ -189,17 +193,21 @@ class PanAim:
         return float(np.clip(LOOK_SIGMAS * sigma, LOOK_MIN_RAD, LOOK_MAX_RAD))
 
     def sweep(self, elapsed_s: float, sweep_rad_s: float) -> float:
-        """The acquire sweep, `elapsed_s` into it: from the last command, the way the commands were moving."""
+        """The acquire sweep, `elapsed_s` into it: from the last command, the way the commands were moving; after
+        a look sweep, towards the bearing it was centred on (where the board should be: its swing may have
+        left the pan at one side of it when the stop came)."""
         self._look = None
         if self._sweep_from is None:
-            self._sweep_from = (self.last_cmd_rad or 0.0, 1 if self._drift_rad_s >= 0.0 else -1)
+            start = self.last_cmd_rad or 0.0
+            towards = self._drift_rad_s if self._look_centre_rad is None else self._look_centre_rad - start
+            self._sweep_from = (start, 1 if towards >= 0.0 else -1)
             self._aimed, self._drift_rad_s = None, 0.0  # a new drift after the sweep
         start, direction = self._sweep_from
         return self._sent(search_pan_angle(elapsed_s, start, direction, sweep_rad_s, self.limit_rad))
 
     def centre(self) -> float:
         """The safe pose's pan angle (start-up, the stops)."""
-        self._sweep_from = self._look = None
+        self._sweep_from = self._look = self._look_centre_rad = None
         return self._sent(0.0)
 
     def _sent(self, angle_rad: float) -> float:
@@ -333,4 +341,4 @@ class PanAim:
         self.last_cmd_rad = None
         self._drift_rad_s, self._aimed, self._hold_until_s, self._sweep_from = 0.0, None, -math.inf, None
         self._seen_s, self._fixed_s, self._refused = {}, {}, {}
-        self._last_fix_s, self._handed, self._look = -math.inf, None, None
+        self._last_fix_s, self._handed, self._look, self._look_centre_rad = -math.inf, None, None, None
