@@ -160,7 +160,7 @@ def test_the_daemon_feeds_its_own_los_to_a_residual_policy(tmp_path):
     rng = np.random.default_rng(2)
     for k in range(60):
         xy, yaw, q = np.array([0.05 * k, rng.normal(0, 0.3)]), rng.uniform(-2, 2), rng.uniform(-0.6, 0.6, 8)
-        follower.goal_reached(xy)
+        follower.advance(xy)  # the policy step: the path task moved on to the head (issue 22: goal_reached only asks)
         follower.act(0.1 * k, policy, yaw, q)
         want = los.act(ControlInput(0.1 * k, np.zeros(0, np.float32), follower.path_state, yaw, q)).gait_offset_rad
         assert follower.output.gait_offset_rad == pytest.approx(want, abs=1e-6)
