@@ -168,7 +168,8 @@ def test_policy_nan_with_a_paper_layout_policy(tmp_path, paper_policy):
 def test_policy_nan_wrapper_reports_the_wrapped_policys_layout(tmp_path):
     r = run_policy(tmp_path, f"policy_nan:t={ONSET_S}", duration_s=ONSET_S + 0.2)
     wrapper = r.run.daemon.controller
-    assert wrapper.obs_layout == wrapper.inner.obs_layout == "heading_preview"
+    # the shipped policy's layout (heading_preview, residual_los: never the class default, the paper's)
+    assert wrapper.obs_layout == wrapper.inner.obs_layout != "paper"
     assert wrapper.card == wrapper.inner.card and r.summary["faults"] == {"controller": 1}
 
 
