@@ -3,9 +3,10 @@ subset of the evaluation suite, at each compute scale (`--compute-scale K`, firm
 
     python -m policies.compute_study                      # K = 1, 3, 5, 8 on the short suite → policies/reports/compute_scale/
     python -m policies.compute_study --scales 1,5 --suite tiny --out /tmp/cs
+    python -m policies.compute_study --suite tiny --cases line_1,sine_1,paper_circle   # what docs/performance.md shows
 
 Each run: the suite's case (policies.evaluate: path, start, the 7 m target) through sim_harness.harness.Harness
-with sim_harness/configs/harness_30fps.yaml, the shipped policy. The tick's stages are really stretched K×
+with sim_harness/configs/harness_30fps.yaml, the shipped policy (the config's controller.policy_file). The tick's stages are really stretched K×
 (busy-waited), so its compute and deadline misses are measured on this machine; the localisation worker's
 results arrive K × its modelled cost after their frame (sim_harness/compute_costs.py), so the tracking is the
 same on any machine. Lock-step does not let a late tick delay the physics: a deadline miss is counted, not
@@ -40,7 +41,7 @@ KEYS = ("converged", "convergence_time_s", "cross_track_mean_m", "cross_track_p9
         "pose_age_p50_ms", "pose_age_p99_ms", "final_state")
 
 
-def run_case(case: Case, scale: float, policy: str) -> dict:
+def run_case(case: Case, scale: float, policy: str | None) -> dict:
     """One case at one compute scale: the harness summary's figures, the daemon's own beside them."""
     cfg = with_overrides(load_config(CONFIG), controller="policy", policy=policy, path=case.path,
                          start=list(case.start), duration=EPISODE_MAX_S, target_distance=case.target_distance_m,
@@ -115,11 +116,16 @@ def plot(rows: list[dict], summary: dict[float, dict], png: str, period_ms: floa
     plt.close(fig)
 
 
-def write_outputs(rows: list[dict], out_dir: str) -> dict:
+def write_rows(rows: list[dict], out_dir: str) -> None:
+    """runs.csv, rewritten after every run (a study stopped part way keeps the runs it made)."""
     with open(os.path.join(out_dir, "runs.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+
+
+def write_outputs(rows: list[dict], out_dir: str) -> dict:
+    write_rows(rows, out_dir)
     summary = per_scale(rows)
     result = {"per_scale": {f"{k:g}": v for k, v in summary.items()}, "k5_vs_k1": verdicts(summary)}
     with open(os.path.join(out_dir, "summary.json"), "w") as fh:
@@ -128,12 +134,22 @@ def write_outputs(rows: list[dict], out_dir: str) -> dict:
     return result
 
 
+def chosen_cases(cases: list[Case], names: str) -> list[Case]:
+    """The suite's cases named in `names` (comma-separated; all when empty), in the suite's order."""
+    wanted = [n for n in names.split(",") if n]
+    unknown = sorted(set(wanted) - {c.name for c in cases})
+    if unknown:
+        raise InputError(f"--cases: {', '.join(unknown)} not in the suite (its cases: {', '.join(c.name for c in cases)})")
+    return [c for c in cases if not wanted or c.name in wanted]
+
+
 @exits_on_input_error
 def main(argv=None) -> dict:
     p = OneLineParser(prog="python -m policies.compute_study", description=__doc__.split("\n")[0])
     p.add_argument("--scales", default=",".join(f"{k:g}" for k in SCALES), help="compute scales, e.g. 1,3,5,8")
     p.add_argument("--suite", choices=["tiny", "short", "full"], default="short", help="evaluation suite subset")
-    p.add_argument("--policy", default=os.path.join(POLICIES_DIR, "hierarchical.onnx"), help="ONNX policy")
+    p.add_argument("--policy", default=None, help="ONNX policy (default: the shipped one the config names)")
+    p.add_argument("--cases", default="", help="only these cases of the suite, e.g. sine_1,paper_circle")
     p.add_argument("--out", default=OUT, help="output folder")
     args = p.parse_args(argv)
     try:
@@ -141,16 +157,18 @@ def main(argv=None) -> dict:
     except ArgumentTypeError as exc:
         raise InputError(f"--scales: {exc}") from None
     out_dir = output_dir(args.out, "--out")
-    cases = suite_of(args.suite, load_config(CONFIG))
+    cases = chosen_cases(suite_of(args.suite, load_config(CONFIG)), args.cases)
+    os.makedirs(out_dir, exist_ok=True)
     rows = []
-    for i, (k, case) in enumerate((k, c) for k in scales for c in cases):
+    for i, (case, k) in enumerate((c, k) for c in cases for k in scales):  # case by case: each whole in K
         print(f"[{i + 1}/{len(scales) * len(cases)}] K = {k:g}, {case.name}", file=sys.stderr, flush=True)
         rows.append(run_case(case, k, args.policy))
-    os.makedirs(out_dir, exist_ok=True)
+        write_rows(rows, out_dir)
     result = write_outputs(rows, out_dir)
     print(strict_json.dumps(result, indent=2))
     return result
 
 
 if __name__ == "__main__":
-    main()
+    outcome = main()
+    raise SystemExit(outcome if isinstance(outcome, int) else 0)  # bad input: 2 (exits_on_input_error)

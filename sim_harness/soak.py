@@ -34,6 +34,29 @@ def rss_mb() -> float:
         return int(fh.read().split()[1]) * PAGE_MB
 
 
+def cpu_ticks() -> tuple[list[int], int]:
+    """(the machine's /proc/stat cpu line: user nice system idle iowait irq softirq steal, this process's
+    utime + stime), in clock ticks."""
+    with open("/proc/stat") as fh:
+        machine = [int(v) for v in fh.readline().split()[1:9]]
+    with open("/proc/self/stat") as fh:
+        own = fh.read().rsplit(")", 1)[1].split()
+    return machine, int(own[11]) + int(own[12])
+
+
+def machine_load(before: tuple[list[int], int], after: tuple[list[int], int]) -> dict:
+    """What the machine did during the run, as shares of all its cores' time: busy, taken by the hypervisor
+    (steal), this process (the loop and its worker), the others (the render worker among them); and the load
+    average at the end. A miss while the others hold the cores is the machine's, not the daemon's."""
+    d = [b - a for a, b in zip(before[0], after[0])]
+    total = max(1, sum(d))
+    busy = total - d[3] - d[4]
+    own = after[1] - before[1]
+    return {"soak_machine_busy_frac": busy / total, "soak_machine_steal_frac": d[7] / total,
+            "soak_own_process_frac": own / total, "soak_other_processes_frac": max(0, busy - own - d[7]) / total,
+            "soak_load_average_end": os.getloadavg()[0], "soak_cores": os.cpu_count()}
+
+
 TARGET_DISTANCE_M = 1e5  # a target it never reaches: lap after lap (within the loader's range)
 
 
@@ -55,7 +78,9 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
         if harness.daemon.tick_index % every == 1:
             rss.append((harness.clock.now(), rss_mb()))
 
+    ticks_before = cpu_ticks()
     run = h.run(on_tick=on_tick)
+    load = machine_load(ticks_before, cpu_ticks())
     summary = run.summary
     base = next((m for t, m in rss if t >= warmup_s), rss[0][1])
     return {
@@ -80,6 +105,7 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
         "soak_frames_dropped_stale": summary["daemon"]["localisation"]["frames_dropped_stale"],
         "soak_daemon_progress_m": summary["daemon"]["progress_m"],  # what the daemon counted, from its estimate
         **whole_run_figures(run.run_dir),
+        **load,
         "soak_run_dir": run.run_dir,
     }
 
