@@ -8,7 +8,8 @@
 - localisation: the run's frames replayed (sim_harness.localization_vs_baseline): ours per frame against
   pupil-apriltags with its defaults on the full frame, timed frame by frame in the same process, with the
   corner and pose agreement; and the lock-step worker's cost model (sim_harness/compute_costs.py) against the
-  same frames' measured compute;
+  same frames' measured compute; and the detector's own threads (localization.detector_threads 1 against 2,
+  the same frames in turn, tracked and searched whole);
 - real time: the daemon at real time at 30 fps, its worker thread beside the tick, against the same with
   detection inline, interleaved: tick compute, deadline misses, pose age (the GIL's effect on the tick);
 - localisation on noisy synthetic frames (σ = 2 grey levels, where a full-frame threshold is slow);
@@ -83,6 +84,48 @@ def bench_harness_and_localisation(duration_s: float = 60.0, compute_scale: floa
     out["tick_p99_vs_inline"] = out["tick_p99_ms"] / inline["tick_inline_p99_ms"]
     out.update(replay(run.cfg, calls, compute_scale))
     out.update(cost_model_check(run.cfg, calls))
+    out.update(detector_threads_check(run.cfg, calls))
+    return out
+
+
+def _locate_in_turn(locs: dict, calls: LocalizerCalls) -> dict[int, list[float]]:
+    """Every recorded frame located by each localiser in `locs` (by detector thread count), one after the other
+    on the same frame, the order alternating: wall ms per frame and localiser."""
+    wall: dict[int, list[float]] = {nt: [] for nt in locs}
+    for n, (_, image, pan, stamp, followed_id, prior) in enumerate(calls.calls):
+        frame = Frame(image=image, stamp_s=stamp, frame_id=n)
+        for nt in (list(locs) if n % 2 == 0 else list(locs)[::-1]):
+            t0 = time.perf_counter()
+            locs[nt].take(locs[nt].locate(frame, pan, followed_id, prior=prior))
+            wall[nt].append((time.perf_counter() - t0) * 1e3)
+    return wall
+
+
+def detector_threads_check(cfg, calls: LocalizerCalls, threads: tuple[int, ...] = (1, 2)) -> dict:
+    """pupil-apriltags' own threads (localization.detector_threads) on this machine's cores: the run's frames
+    located by one localiser per thread count, in turn on each frame (same process, same load; wall time, which
+    is what the threads could shorten), tracked as in the run and then the same frames searched whole."""
+    locs = {nt: build_localizer(with_changes(cfg, {"localization.detector_threads": nt}, "the bench"))
+            for nt in threads}
+    try:
+        for loc in locs.values():
+            loc.warm_up()
+        tracked = _locate_in_turn(locs, calls)
+        for loc in locs.values():  # the same frames searched whole: where the detector's threads could pay
+            loc.roi_tracking = False
+            loc.estimator.reset()
+        whole = _locate_in_turn(locs, calls)
+    finally:
+        for loc in locs.values():
+            loc.close()
+    out = {}
+    for nt in threads:
+        out[f"loc_threads{nt}_p50_ms"] = float(np.median(tracked[nt]))
+        out[f"loc_full_scan_threads{nt}_p50_ms"] = float(np.median(whole[nt]))
+    for nt in threads[1:]:
+        out[f"loc_threads{nt}_vs_1_p50"] = out[f"loc_threads{nt}_p50_ms"] / out["loc_threads1_p50_ms"]
+        out[f"loc_full_scan_threads{nt}_vs_1_p50"] = (out[f"loc_full_scan_threads{nt}_p50_ms"]
+                                                      / out["loc_full_scan_threads1_p50_ms"])
     return out
 
 

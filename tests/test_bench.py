@@ -21,6 +21,8 @@ FIGURES = [
     # the lock-step worker's cost model against the frames measured now; the loop at real time, 30 fps
     "cost_model_vs_measured_p50", "cost_model_rel_err_p50", "rt_tick_p99_ms", "rt_tick_inline_p99_ms",
     "rt_tick_deadline_misses", "rt_tick_pose_age_p50_ms", "rt_tick_p99_vs_inline",
+    # the detector's own threads, 2 against 1, on the run's frames tracked and searched whole
+    "loc_threads1_p50_ms", "loc_threads2_p50_ms", "loc_threads2_vs_1_p50", "loc_full_scan_threads2_vs_1_p50",
     # simulator and training
     "sim_env_steps_per_s", "sim_env_vs_raw_ratio", "train_steps_per_s", "train_1M_steps_min", "train_vs_raw_rollout",
     # the batched training env against raw mujoco.rollout of the same controls
