@@ -3,7 +3,7 @@ subset of the evaluation suite, at each compute scale (`--compute-scale K`, firm
 
     python -m policies.compute_study                      # K = 1, 3, 5, 8 on the short suite → policies/reports/compute_scale/
     python -m policies.compute_study --scales 1,5 --suite tiny --out /tmp/cs
-    python -m policies.compute_study --suite tiny --cases line_1,sine_1,paper_circle   # what docs/performance.md shows
+    python -m policies.compute_study --suite tiny --cases paper_circle,sine_1   # docs/performance.md's
 
 Each run: the suite's case (policies.evaluate: path, start, the 7 m target) through sim_harness.harness.Harness
 with sim_harness/configs/harness_30fps.yaml, the shipped policy (the config's controller.policy_file). The tick's stages are really stretched K×
@@ -51,6 +51,7 @@ def run_case(case: Case, scale: float, policy: str | None) -> dict:
     daemon = s["daemon"]
     return {"case": case.name, "group": case.group, "compute_scale": scale, **{k: s.get(k) for k in KEYS},
             "tick_p50_ms": daemon["tick_p50_ms"], "tick_max_ms": daemon["tick_max_ms"],
+            "tick_cpu_p50_ms": daemon["tick_cpu_p50_ms"], "tick_cpu_p99_ms": daemon["tick_cpu_p99_ms"],
             "pose_age_max_ms": daemon["pose_age_max_ms"],
             "localisation_p50_ms": daemon["localisation"]["compute_p50_ms"],
             "frames_dropped_stale": daemon["localisation"]["frames_dropped_stale"]}
@@ -135,12 +136,13 @@ def write_outputs(rows: list[dict], out_dir: str) -> dict:
 
 
 def chosen_cases(cases: list[Case], names: str) -> list[Case]:
-    """The suite's cases named in `names` (comma-separated; all when empty), in the suite's order."""
+    """The suite's cases named in `names` (comma-separated, run in that order; all when empty)."""
     wanted = [n for n in names.split(",") if n]
-    unknown = sorted(set(wanted) - {c.name for c in cases})
+    by_name = {c.name: c for c in cases}
+    unknown = sorted(set(wanted) - set(by_name))
     if unknown:
-        raise InputError(f"--cases: {', '.join(unknown)} not in the suite (its cases: {', '.join(c.name for c in cases)})")
-    return [c for c in cases if not wanted or c.name in wanted]
+        raise InputError(f"--cases: {', '.join(unknown)} not in the suite (its cases: {', '.join(by_name)})")
+    return [by_name[n] for n in wanted] if wanted else cases
 
 
 @exits_on_input_error

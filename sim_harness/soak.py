@@ -90,6 +90,7 @@ def soak(duration_s: float, controller: str = "los", policy: str | None = None, 
         "soak_deadline_misses": summary["deadline_misses"],
         "soak_tick_p99_ms": summary["tick_p99_ms"],
         "soak_tick_max_ms": summary["daemon"].get("tick_max_ms"),
+        "soak_tick_cpu_p99_ms": summary["daemon"]["tick_cpu_p99_ms"],  # its own CPU: the tick without the load
         "soak_jitter_p50_ms": h.pacer.lateness.percentile(50),
         "soak_jitter_p99_ms": h.pacer.lateness.percentile(99),
         "soak_jitter_max_ms": h.pacer.lateness.max_ms,

@@ -1,4 +1,6 @@
 """The loop's pacing (TickPacer) and the pan angle at a frame's exposure (PanHistory), on injected clocks."""
+import time
+
 import numpy as np
 import pytest
 import structlog
@@ -141,3 +143,43 @@ def test_daemon_localises_with_the_pan_angle_at_exposure(tmp_path):
     for stamp, pan_used in late:  # the pan read at each tick is the goal of the tick before (ideal servo)
         assert pan_used == pytest.approx(0.5 * (stamp - d.tick_period_s), abs=1e-6)
     assert np.all(np.diff([s for s, _ in loc.pans]) > 0)
+
+
+class WaitingLocalizer(SpyLocalizer):
+    """Each frame's exchange waits 20 ms (as on a device or another process) or spins 5 ms of this thread's CPU."""
+
+    def __init__(self, clock, spin: bool):
+        super().__init__(clock)
+        self.spin = spin
+
+    def exchange(self, frame, pan_rad, prior=None):
+        if frame is None:
+            return
+        if self.spin:
+            until = time.thread_time() + 0.005
+            while time.thread_time() < until:
+                pass
+        else:
+            time.sleep(0.02)
+
+
+@pytest.mark.parametrize("spin", [False, True])
+def test_tick_cpu_time_leaves_out_waiting(tmp_path, spin):
+    """The tick's wall compute (the deadline's) holds a wait; its CPU time (tick_cpu_*: what a loaded machine's
+    preemptions do not inflate) holds only what the tick's thread computed."""
+    cfg = scene_config(tmp_path)
+    clock = SimClock()
+    pan, joints = FakePan(), FakeJoints()
+    d = Daemon(cfg, Devices(SceneCamera(cfg, pan, clock.now), pan, joints), PlainGait(0.0),
+               WaitingLocalizer(clock, spin), clock, MemoryRecorder(), structlog.get_logger("test"))
+    d.open()
+    for _ in range(30):
+        d.tick()
+        clock.advance(d.tick_period_s)
+    wall, cpu = d.stats.compute, d.stats.compute_cpu
+    assert cpu.n == wall.n == 30
+    if spin:
+        assert cpu.max_ms >= 5.0 and wall.max_ms >= 5.0
+    else:
+        assert wall.max_ms >= 20.0
+        assert cpu.max_ms < 10.0  # the 20 ms asleep is not the tick's CPU (its own work: well under a ms)

@@ -55,6 +55,9 @@ HANDLERS: dict[State, str] = {
 @dataclass
 class TickRecord:
     compute: TickTimes = field(default_factory=TickTimes)
+    # the tick thread's own CPU time: what the tick costs without the time the machine gave to others (a loaded
+    # machine's preemptions are in `compute`, the deadline's wall time, not here)
+    compute_cpu: TickTimes = field(default_factory=TickTimes)
     deadline_misses: int = 0
     frames: int = 0
     fixes: int = 0
@@ -154,7 +157,7 @@ class Daemon:
 
     # --------------------------------------------------------------------------------------------- the tick
     def tick(self) -> State:
-        t, p0 = self.clock.now(), self.perf()
+        t, p0, c0 = self.clock.now(), self.perf(), time.thread_time()
         self.tick_index += 1
         self.new_fix = self.policy_step_ran = False
         self.stretch.start()
@@ -163,6 +166,7 @@ class Daemon:
         compute_s = self.perf() - p0
         miss = compute_s > self.tick_period_s
         self.stats.compute.add(compute_s * 1e3)
+        self.stats.compute_cpu.add((time.thread_time() - c0) * 1e3)
         self.stats.deadline_misses += miss
         self._guarded(t, lambda: self._go(t, self._overrun(t, miss, compute_s)))
         self._guarded(t, lambda: self._record(t, compute_s, miss))

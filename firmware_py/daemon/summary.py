@@ -23,6 +23,8 @@ def daemon_summary(d: Any) -> dict:
         "tick_p50_ms": ct.percentile(50),
         "tick_p99_ms": ct.percentile(99),
         "tick_max_ms": ct.max_ms,
+        "tick_cpu_p50_ms": stats.compute_cpu.percentile(50),  # the tick thread's CPU time: without the load
+        "tick_cpu_p99_ms": stats.compute_cpu.percentile(99),
         "pose_age_p50_ms": stats.pose_age.percentile(50),  # a frame's exposure → the tick that took its result
         "pose_age_p99_ms": stats.pose_age.percentile(99),
         "pose_age_max_ms": stats.pose_age.max_ms,
