@@ -18,6 +18,7 @@ at K = 5 against K = 1), compute_scale.png (tracking, tick p99 against the deadl
 from __future__ import annotations
 
 import csv
+import math
 import os
 import sys
 import tempfile
@@ -26,7 +27,8 @@ from argparse import ArgumentTypeError
 import numpy as np
 
 from firmware_py import strict_json
-from firmware_py.config import load_config
+from firmware_py.config import load_config, with_changes
+from firmware_py.daemon.timing import BIN_MS, TickTimes
 from policies.cli_checks import InputError, OneLineParser, exits_on_input_error, output_dir
 from policies.common import POLICIES_DIR, REPORTS_DIR
 from policies.evaluate import EPISODE_MAX_S, Case, suite_of
@@ -36,6 +38,7 @@ from sim_harness.soak import scale_arg
 CONFIG = os.path.join(os.path.dirname(POLICIES_DIR), "sim_harness", "configs", "harness_30fps.yaml")
 OUT = os.path.join(REPORTS_DIR, "compute_scale")
 SCALES = (1.0, 3.0, 5.0, 8.0)
+OVERRUN_FAULT_AFTER_S = 60.0  # recovery.overrun_fault_after_s at its longest (robot.yaml: 1 s)
 KEYS = ("converged", "convergence_time_s", "cross_track_mean_m", "cross_track_p95_m", "reached_target",
         "time_to_target_s", "marker_visible_frac", "localization_error_mean_m", "tick_p99_ms", "deadline_misses",
         "pose_age_p50_ms", "pose_age_p99_ms", "final_state")
@@ -46,15 +49,25 @@ def run_case(case: Case, scale: float, policy: str | None) -> dict:
     cfg = with_overrides(load_config(CONFIG), controller="policy", policy=policy, path=case.path,
                          start=list(case.start), duration=EPISODE_MAX_S, target_distance=case.target_distance_m,
                          compute_scale=scale)
+    # this machine's load makes ticks late in wall time that a robot's own core would not (lock-step does not
+    # feel them otherwise): the overrun fault waits its longest, and the misses are counted on both clocks
+    cfg = with_changes(cfg, {"recovery.overrun_fault_after_s": OVERRUN_FAULT_AFTER_S}, "the compute study")
     with tempfile.TemporaryDirectory() as tmp:
-        s = Harness(cfg, CONFIG, tmp, record=False).run().summary
-    daemon = s["daemon"]
+        run = Harness(cfg, CONFIG, tmp, record=False).run()
+    s, daemon = run.summary, run.summary["daemon"]
+    cpu = run.daemon.stats.compute_cpu
     return {"case": case.name, "group": case.group, "compute_scale": scale, **{k: s.get(k) for k in KEYS},
+            "deadline_misses_cpu": misses_over(cpu, 1e3 / cfg.rates.tick_hz), "ticks": daemon["ticks"],
             "tick_p50_ms": daemon["tick_p50_ms"], "tick_max_ms": daemon["tick_max_ms"],
             "tick_cpu_p50_ms": daemon["tick_cpu_p50_ms"], "tick_cpu_p99_ms": daemon["tick_cpu_p99_ms"],
             "pose_age_max_ms": daemon["pose_age_max_ms"],
             "localisation_p50_ms": daemon["localisation"]["compute_p50_ms"],
             "frames_dropped_stale": daemon["localisation"]["frames_dropped_stale"]}
+
+
+def misses_over(times: TickTimes, period_ms: float) -> int:
+    """Ticks whose time (a TickTimes histogram of 10 µs bins) was over period_ms."""
+    return int(times.counts[math.ceil(period_ms / BIN_MS):].sum())
 
 
 def per_scale(rows: list[dict]) -> dict[float, dict]:
@@ -68,6 +81,9 @@ def per_scale(rows: list[dict]) -> dict[float, dict]:
                   "tick_p99_ms_max": float(max(r["tick_p99_ms"] for r in rs)),
                   "tick_max_ms": float(max(r["tick_max_ms"] for r in rs)),
                   "deadline_misses": int(sum(r["deadline_misses"] for r in rs)),
+                  "deadline_misses_cpu": int(sum(r["deadline_misses_cpu"] for r in rs)),
+                  "ticks": int(sum(r["ticks"] for r in rs)),
+                  "tick_cpu_p99_ms_max": float(max(r["tick_cpu_p99_ms"] for r in rs)),
                   "pose_age_p50_ms": float(np.median([r["pose_age_p50_ms"] for r in rs])),
                   "pose_age_p99_ms_max": float(max(r["pose_age_p99_ms"] for r in rs)),
                   "frames_dropped_stale": int(sum(r["frames_dropped_stale"] for r in rs)),
@@ -83,6 +99,7 @@ def verdicts(summary: dict[float, dict], k: float = 5.0, base: float = 1.0) -> d
     at, ref = summary[k], summary[base]
     allowed = 1.1 * ref["cross_track_mean_m"] + 0.005
     return {"no_deadline_miss": at["deadline_misses"] == 0, "tick_p99_le_10ms": at["tick_p99_ms_max"] <= 10.0,
+            "no_deadline_miss_cpu": at["deadline_misses_cpu"] == 0, "tick_cpu_p99_le_10ms": at["tick_cpu_p99_ms_max"] <= 10.0,
             "cross_track_within_10pct_5mm": at["cross_track_mean_m"] <= allowed, "converged_every_run": at["converged_all"],
             "cross_track_allowed_m": allowed}
 
@@ -97,7 +114,8 @@ def plot(rows: list[dict], summary: dict[float, dict], png: str, period_ms: floa
     cases = sorted({r["case"] for r in rows})
     fig, axes = plt.subplots(1, 4, figsize=(17, 4))
     panels = [("cross_track_mean_m", 100.0, "cross-track mean after convergence (cm)"),
-              ("tick_p99_ms", 1.0, "tick compute p99 (ms)"), ("deadline_misses", 1.0, "deadline misses per run"),
+              ("tick_cpu_p99_ms", 1.0, "tick CPU time p99 (ms)"),
+              ("deadline_misses_cpu", 1.0, "ticks over 20 ms of CPU per run"),
               ("pose_age_p50_ms", 1.0, "pose age at use, p50 (ms)")]
     for ax, (key, scale, title) in zip(axes, panels):
         for case in cases:
@@ -108,10 +126,12 @@ def plot(rows: list[dict], summary: dict[float, dict], png: str, period_ms: floa
         ax.set_xlabel("compute scale K")
         ax.set_title(title, fontsize=10)
         ax.set_xticks(ks)
+    wall = [np.median([r["tick_p99_ms"] for r in rows if r["compute_scale"] == k]) for k in ks]
+    axes[1].plot(ks, wall, "s--", color="tab:blue", lw=1, label="wall-time p99 on this (loaded) machine")
     axes[1].axhline(period_ms, color="k", ls="--", lw=1, label=f"deadline {period_ms:.0f} ms")
     axes[1].legend(fontsize=8)
     axes[0].legend(fontsize=8)
-    fig.suptitle("The daemon on a K× slower computer: lock-step harness, 30 fps, the short evaluation suite")
+    fig.suptitle(f"The daemon on a K× slower computer: lock-step harness, 30 fps, {', '.join(cases)}")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
