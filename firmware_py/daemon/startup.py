@@ -5,12 +5,17 @@ from __future__ import annotations
 import gc
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from firmware_py.config import Config
 from firmware_py.daemon.memory import lock_memory
 
+if TYPE_CHECKING:
+    from firmware_py.daemon.links import Devices
+    from firmware_py.daemon.seams import EventLog, Localizer
 
-def self_check(devices, log) -> None:
+
+def self_check(devices: Devices, log: EventLog) -> None:
     """Connect every device, switch the pan's torque on, and log what they report."""
     devices.open_all()
     devices.pan.torque(True)
@@ -22,7 +27,7 @@ def self_check(devices, log) -> None:
              pan_temperature_c=status.temperature_c, joint_bus_errors=errors)
 
 
-def start_localisation(localizer, log) -> None:
+def start_localisation(localizer: Localizer, log: EventLog) -> None:
     """Start the localiser (the worker's thread; inline, its warm-up on this thread): the first detection's
     one-time costs (the detector's buffers and threads, OpenCV's and numpy's first calls: 80 ms in a soak's
     first fix) are paid here, before the loop's deadline counts."""
@@ -31,7 +36,7 @@ def start_localisation(localizer, log) -> None:
              placement=getattr(localizer, "placement", "") or "the loop's thread")
 
 
-def place_loop_thread(cpus: list[int], log) -> None:
+def place_loop_thread(cpus: list[int], log: EventLog) -> None:
     """Pin the loop's thread to `rates.loop_cpus` (none: anywhere). Last in start-up: threads started before
     (the camera's, the recorder's, the localisation worker) keep their own cores."""
     if not cpus:
@@ -43,7 +48,7 @@ def place_loop_thread(cpus: list[int], log) -> None:
         log.warning("loop_not_pinned", cpus=cpus, reason=str(exc))
 
 
-def ready_process(cfg: Config, log) -> None:
+def ready_process(cfg: Config, log: EventLog) -> None:
     # Everything built so far lives for the whole run: move it out of the cyclic collector's reach. A full
     # collection walks every tracked object — measured 19 ms in the harness's process (71k objects),
     # 0.3 ms once they are frozen — and would land inside a tick whenever Python decides to run one.

@@ -4,6 +4,8 @@ A histogram of 10 µs bins up to 200 ms gives percentiles exact to 10 µs; the m
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 BIN_MS = 0.01
@@ -39,7 +41,8 @@ class TickPacer:
     sleeping, because a sleeping thread wakes a scheduler tick late now and then (0 = sleep all the way).
     """
 
-    def __init__(self, period_s: float, now, sleep_until, spin_s: float = 0.0):
+    def __init__(self, period_s: float, now: Callable[[], float], sleep_until: Callable[[float], None],
+                 spin_s: float = 0.0) -> None:
         self.period_s, self.now, self.sleep_until, self.spin_s = float(period_s), now, sleep_until, float(spin_s)
         self.next_s: float | None = None
         self.lateness = TickTimes()

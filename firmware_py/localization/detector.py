@@ -213,7 +213,7 @@ def _merge_boxes(boxes: list[list], shape_hw: tuple[int, int]) -> list[list]:
     return out
 
 
-def free_detector(d) -> None:
+def free_detector(d: pupil_apriltags.Detector) -> None:
     """Free a pupil_apriltags.Detector safely; idempotent. Whoever creates a bare Detector must call this.
 
     pupil-apriltags 1.0.4's own __del__ frees the tag families first and then the detector, whose
@@ -385,7 +385,8 @@ class TagDetector:
         self._last = {d.id: d.corners_px for d in dets.values()}
         return list(dets.values())
 
-    def _search(self, gray, intr, tag_size_m, anchors: dict[int, np.ndarray], margin_px, found: dict) -> None:
+    def _search(self, gray: np.ndarray, intr: CameraIntrinsics, tag_size_m: float, anchors: dict[int, np.ndarray],
+                margin_px: float, found: dict[int, Detection]) -> None:
         """Detect in merged crops around `anchors` (id → corners); adds new ids to `found`."""
         if not anchors:
             return
@@ -408,7 +409,7 @@ class TagDetector:
         """Free the C detector in the right order; idempotent, and run by __del__ (see free_detector)."""
         free_detector(getattr(self, "_detector", None))
 
-    def __del__(self):
+    def __del__(self) -> None:
         self.close()
 
     # -- internals ----------------------------------------------------------------------------------------
@@ -424,7 +425,7 @@ class TagDetector:
             raise ValueError(f"image is {w}×{h} but the intrinsics are for {intrinsics.width}×{intrinsics.height}")
         return image
 
-    def _undistort_maps(self, intr: CameraIntrinsics, shape_hw: tuple[int, int]):
+    def _undistort_maps(self, intr: CameraIntrinsics, shape_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         key = (intr, shape_hw)
         if key not in self._maps:
             h, w = shape_hw
@@ -433,7 +434,7 @@ class TagDetector:
             self._maps[key] = cv2.initUndistortRectifyMap(k, np.asarray(intr.dist), None, k, (w, h), cv2.CV_32FC1)
         return self._maps[key]
 
-    def _gray_crop(self, image, intr: CameraIntrinsics, roi):
+    def _gray_crop(self, image: np.ndarray, intr: CameraIntrinsics, roi: tuple[int, int, int, int]) -> np.ndarray:
         """The roi of the image, undistorted when the camera has distortion, in grey."""
         x0, y0, x1, y1 = roi
         if intr.has_distortion:
@@ -443,8 +444,8 @@ class TagDetector:
             img = image[y0:y1, x0:x1]  # pupil-apriltags copies into its own buffer: a view is enough
         return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
 
-    def _detect_region(self, image, intr: CameraIntrinsics, tag_size_m: float, roi, decimate: float,
-                       estimate_pose: bool = False):
+    def _detect_region(self, image: np.ndarray, intr: CameraIntrinsics, tag_size_m: float,
+                       roi: tuple[int, int, int, int], decimate: float, estimate_pose: bool = False) -> list[Detection]:
         """Tags in roi. With `estimate_pose`, each tag's pose from pupil-apriltags (orthogonal iteration from
         both minima, ~0.4 ms a tag: the better single-tag θ_ac, measured on the real photographs; for the CLI
         and calibration); without, a Detection solves its pose with IPPE when first asked (~20 µs; the loop,

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_py.compute_scale import ComputeStretch, spin_releasing_gil
+from firmware_py.devices.base import Frame
 
 from .detector import Detection, DetectWork, TagDetector
 from .estimator import (
@@ -80,7 +81,7 @@ class Localizer:
         """Inline (`localization.worker: inline`): the warm-up, on the loop's thread, before its first tick."""
         self.warm_up()
 
-    def update(self, frame, pan_angle_at_capture_rad: float,
+    def update(self, frame: Frame, pan_angle_at_capture_rad: float,
                head_yaw_prior: tuple[float, float] | None = None, prior: PosePrior | None = None) -> HeadPose | None:
         """Head pose from this frame, or None, at once (tools and tests). `prior`: the daemon's prediction of the
         head at the frame's exposure (the solver's yaw prior and the fix gate, estimator.py); `head_yaw_prior` =
@@ -89,14 +90,14 @@ class Localizer:
         return self.take(self.locate(frame, pan_angle_at_capture_rad, self.pan.followed_id, head_yaw_prior,
                                      prior=prior)).fix
 
-    def exchange(self, frame, pan_angle_at_capture_rad: float | None,
+    def exchange(self, frame: Frame | None, pan_angle_at_capture_rad: float | None,
                  prior: PosePrior | None = None) -> Located | None:
         """The loop's call (`localization.worker: inline`): this frame located now; None without a frame."""
         if frame is None:
             return None
         return self.take(self.locate(frame, float(pan_angle_at_capture_rad), self.pan.followed_id, prior=prior))
 
-    def locate(self, frame, pan_angle_at_capture_rad: float, followed_id: int | None,
+    def locate(self, frame: Frame, pan_angle_at_capture_rad: float, followed_id: int | None,
                head_yaw_prior: tuple[float, float] | None = None, stretch: ComputeStretch | None = None,
                prior: PosePrior | None = None) -> Located:
         """Markers and head pose of one frame, the pan at its exposure, the board the pan followed when it was
@@ -124,7 +125,7 @@ class Localizer:
         starts = self.estimator.last_solution.n_starts if fix is not None else 0
         return Located(frame, float(pan_angle_at_capture_rad), dets, fix, detect_s, pose_s, work, starts)
 
-    def _detect(self, frame, pan: float, followed_id: int | None) -> list[Detection]:
+    def _detect(self, frame: Frame, pan: float, followed_id: int | None) -> list[Detection]:
         gray = frame.image  # grey or BGR: the detector turns only the crops it searches grey
         size = self.marker_map.tag_size_m
         if not self.roi_tracking:

@@ -28,6 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from firmware_py.compute_scale import ComputeStretch
+from firmware_py.devices.base import Frame
 
 from .estimator import GateStats, PosePrior
 from .localizer import Localizer, Located
@@ -122,7 +123,7 @@ class LocalizationWorker:
         self.localizer.close()
 
     # --------------------------------------------------------------------------------------- the loop's side
-    def exchange(self, frame, pan_angle_at_capture_rad: float | None,
+    def exchange(self, frame: Frame | None, pan_angle_at_capture_rad: float | None,
                  prior: PosePrior | None = None) -> Located | None:
         """Hand this frame over (None: no new frame) and take the newest result finished since the last call
         (None: none). Never waits for the worker; raises the error a result carries."""
