@@ -116,7 +116,7 @@ def plot(rows: list[dict], summary: dict[float, dict], png: str, period_ms: floa
     panels = [("cross_track_mean_m", 100.0, "cross-track mean after convergence (cm)"),
               ("tick_cpu_p99_ms", 1.0, "tick CPU time p99 (ms)"),
               ("deadline_misses_cpu", 1.0, "ticks over 20 ms of CPU per run"),
-              ("pose_age_p50_ms", 1.0, "pose age at use, p50 (ms)")]
+              ("pose_age_p99_ms", 1.0, "pose age at use, p99 (ms)")]
     for ax, (key, scale, title) in zip(axes, panels):
         for case in cases:
             pts = sorted((r["compute_scale"], r[key]) for r in rows if r["case"] == case)
