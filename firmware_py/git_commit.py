@@ -1,7 +1,7 @@
 """Which code a run ran: the checkout's HEAD commit id, read from .git itself (the robot has no git binary).
 
 The one reader of it: the daemon stamps each run's MCAP `run` record with it (firmware_py.daemon.session), and
-the training side's records can use the same (policies.common still runs git: phase 2 of issue 25).
+training and export stamp run.json and the model card with the same (policies.train, policies.export).
 """
 from __future__ import annotations
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import subprocess
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -83,14 +82,6 @@ def with_overrides(cfg: Config, items: list[str]) -> Config:
         return load_config_dict(data, f"{cfg.source} with {' '.join(items)}")
     except ConfigError as exc:
         raise OverrideError(str(exc)) from None
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "-C", REPO_DIR, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=False)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 # ------------------------------------------------------------------------------------------------ environments

@@ -36,6 +36,7 @@ from onnx import TensorProto, helper, numpy_helper
 
 from firmware_py import strict_json
 from firmware_py.controllers.policy_card import CARD_FORMAT, CARD_METADATA_KEY, card_json
+from firmware_py.git_commit import git_commit
 from firmware_py.observation import LAYOUTS, layout
 from policies.cli_checks import InputError, OneLineParser, existing_dir, exits_on_input_error, read_json
 from policies.common import (
@@ -43,7 +44,6 @@ from policies.common import (
     METHODS,
     POLICIES_DIR,
     action_limits,
-    git_commit,
     load_harness_config,
     method_config,
     with_overrides,

@@ -30,6 +30,7 @@ import numpy as np
 
 from firmware_py import strict_json
 from firmware_py.config import ConfigError
+from firmware_py.git_commit import git_commit
 from policies.cli_checks import (
     InputError,
     OneLineParser,
@@ -48,7 +49,6 @@ from policies.common import (
     METHODS,
     RUNS_DIR,
     OverrideError,
-    git_commit,
     load_harness_config,
     make_batched_env,
     make_env,
