@@ -38,7 +38,8 @@ from firmware_py.config import Config
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
 from firmware_py.controllers.onnx_policy import OnnxPolicy, PolicyLoadError
 from firmware_py.daemon.factory import build_controller, policy_expectation
-from firmware_py.paths import PathTracker, parse_path
+from firmware_py.path_tracker import PathTracker
+from firmware_py.paths import parse_path
 from policies.cli_checks import InputError, OneLineParser, exits_on_input_error, output_dir, read_json
 from policies.common import METHODS, POLICIES_DIR, REPORTS_DIR, RUNS_DIR, action_limits, load_harness_config
 from sim_harness.envs.snake_env import SnakeEnv

@@ -10,7 +10,7 @@ path tracker over a head trajectory.
 - reached_target, time_to_target_s: whether and when the run ended at its target point;
 - speed_along_path_m_s: progress along the path (arc length) per second, up to the target when reached;
 - progress_m: arc length followed along the path (within the join band, from where the robot joined it) up to
-  the last sample: the goal rule's progress (firmware_py.paths.TrackerBatch);
+  the last sample: the goal rule's progress (firmware_py.path_tracker.TrackerBatch);
 - localization_error_*: |estimate − truth| of the head over the samples that have an estimate;
 - pan_abs_max_rad, marker_visible_frac: the largest |pan angle|, the fraction of frames with a marker seen.
 """
@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_py.paths import DEFAULT_JOIN_BAND_M, Path, PathTracker
+from firmware_py.path_tracker import DEFAULT_JOIN_BAND_M, PathTracker
+from firmware_py.paths import Path
 
 BAND_M = 0.10
 HOLD_S = 5.0
@@ -108,7 +109,7 @@ class PathTrack:
 def track_path(path: Path, target_distance_m: float, head_xy, join_band_m: float = DEFAULT_JOIN_BAND_M) -> PathTrack:
     """Replay the path tracker over head_xy ((N, 2), N ≥ 1), measured from its first point: the task starts
     where the robot stands when it starts following, as in the daemon and the environment, and progress
-    counts from where it joins the path (the goal rule, firmware_py.paths.TrackerBatch)."""
+    counts from where it joins the path (the goal rule, firmware_py.path_tracker.TrackerBatch)."""
     xy = np.asarray(head_xy, dtype=float).reshape(-1, 2)
     tracker = PathTracker(path, target_distance_m, join_band_m)
     tracker.reset(xy[0])

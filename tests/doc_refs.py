@@ -246,7 +246,7 @@ def module_has(dotted_module: str, names: list[str]) -> bool:
 
 def resolve_dotted(name: str) -> bool:
     """A dotted name: a module of the repository and the attributes after it, absolute or relative to a
-    package (`paths.PathTracker`, `maestro.protocol.decode_errors`)."""
+    package (`path_tracker.PathTracker`, `maestro.protocol.decode_errors`)."""
     parts = name.split(".")
     candidates = [parts] if parts[0] in PACKAGES + ("tools",) else \
         [d.split("/") + parts for d in sorted(tracked_dirs()) if d.split("/")[0] in PACKAGES] + \

@@ -99,7 +99,8 @@ def test_policy_steps_and_head_swing_match_the_harness(harness_run):
 
 
 def test_cross_track_is_the_path_trackers(harness_run):
-    from firmware_py.paths import PathTracker, parse_path
+    from firmware_py.path_tracker import PathTracker
+    from firmware_py.paths import parse_path
 
     _res, analysis = summary.summarize(load.load_run(harness_run.run_dir))
     d_p = analysis.true.track.d_p_m

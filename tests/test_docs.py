@@ -6,7 +6,7 @@ Checked, for every inline code span (`...`) and every fenced block of README.md,
   relative to a package (`controllers/los.py`, `twins/`) or a bare file name (`stage_timing.py`) exists
   somewhere in the tree; plain-text mentions of `docs/…` and `*.md` files exist too;
 - a dotted module name (`firmware_py.gait.gait_angles`, `sim_harness.metrics.run_summary`, or one relative to
-  a package, `paths.PathTracker`) is a module, and the name after it is defined there; `Class.attr` names an
+  a package, `path_tracker.PathTracker`) is a module, and the name after it is defined there; `Class.attr` names an
   attribute of that class. firmware_py and calibration are imported, sim_harness and policies read with ast
   (no MuJoCo, torch or Gymnasium imported);
 - a dotted config key (`rates.tick_spin_ms`, `devices.joints.channels[i].neutral_us`) is a field of

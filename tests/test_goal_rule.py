@@ -1,4 +1,4 @@
-"""The goal rule (firmware_py.paths.TrackerBatch) in the environment, with real controllers on real MuJoCo: a
+"""The goal rule (firmware_py.path_tracker.TrackerBatch) in the environment, with real controllers on real MuJoCo: a
 controller that drives straight at the target does not reach it; following does, where it did before."""
 import math
 
@@ -10,7 +10,8 @@ from firmware_py.config import load_config
 from firmware_py.controllers import LineOfSight
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
 from firmware_py.gait import mean_link_yaw
-from firmware_py.paths import PathTracker, parse_path
+from firmware_py.path_tracker import PathTracker
+from firmware_py.paths import parse_path
 from sim_harness.envs.snake_env import DEFAULT_CONFIG, SnakeEnv
 from sim_harness.rollout import rollout
 

@@ -6,7 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from firmware_py.paths import Circle, Line, PathSpecError, PathTracker, Sine, parse_path
+from firmware_py.path_tracker import PathTracker
+from firmware_py.paths import Circle, Line, PathSpecError, Sine, parse_path
 
 SPECS = ["line:y=0.8", "line:y=-1.2", "sine:a=0.6,w=2.5,phi=-0.4", "sine:a=1.0,w=3.1416,phi=1.5", "circle:r=2.2",
          "circle:r=1.5"]

@@ -16,7 +16,7 @@ from firmware_py.controllers.residual import residual_offset
 from firmware_py.daemon.factory import policy_expectation
 from firmware_py.daemon.follow import PathFollower
 from firmware_py.observation import layout
-from firmware_py.paths import PathState
+from firmware_py.path_tracker import PathState
 from policies.common import load_harness_config, make_batched_env, method_config
 from policies.export import TorchActor, actor_params, export_model, read_card
 from policies.train import CLIP_OBS, NET_ARCH, BoundedMeanPolicy

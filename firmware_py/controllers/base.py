@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firmware_py.gait import GaitParams, clip_joint_angles, gait_angles
-from firmware_py.paths import PathState
+from firmware_py.path_tracker import PathState
 
 
 class ControllerFault(RuntimeError):

@@ -35,7 +35,7 @@ from firmware_py.daemon.timing import OverrunWatch, TickPacer, TickTimes
 from firmware_py.devices.base import DeviceError
 from firmware_py.localization.estimator import HeadPose, PosePrior
 from firmware_py.localization.localizer import Located
-from firmware_py.paths import PathState
+from firmware_py.path_tracker import PathState
 
 __all__ = ["HANDLERS", "Daemon", "Devices", "TickRecord"]
 

@@ -10,7 +10,8 @@ from firmware_py.controllers.los import LineOfSight
 from firmware_py.daemon.head_track import STILL, GaitInput
 from firmware_py.gait import start_ramp
 from firmware_py.observation import build_observation, layout, tangent_ahead
-from firmware_py.paths import PathState, PathTracker, parse_path
+from firmware_py.path_tracker import PathState, PathTracker
+from firmware_py.paths import parse_path
 
 
 class PathFollower:

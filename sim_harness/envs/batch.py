@@ -29,7 +29,8 @@ from firmware_py.gait import clip_joint_angles, gait_angles_batch, start_ramp
 from firmware_py.localization.board_view import BoardGeometry, BoardView, board_view
 from firmware_py.localization.marker_map import load_marker_map
 from firmware_py.observation import PREVIEW_M, build_observations, layout
-from firmware_py.paths import TrackerBatch, parse_path
+from firmware_py.path_tracker import TrackerBatch
+from firmware_py.paths import parse_path
 from firmware_py.reward import RewardParams, reward_terms_batch
 from sim_harness import model as sim
 from sim_harness import perturb
