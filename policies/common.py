@@ -84,6 +84,18 @@ def with_overrides(cfg: Config, items: list[str]) -> Config:
         raise OverrideError(str(exc)) from None
 
 
+def mean_present(values) -> float | None:
+    """The mean of the values that are not None (a run without the figure has None); None if there are none."""
+    present = [v for v in values if v is not None]
+    return float(np.mean(present)) if present else None
+
+
+def median_present(values) -> float | None:
+    """The median of the values that are not None; None if there are none."""
+    present = [v for v in values if v is not None]
+    return float(np.median(present)) if present else None
+
+
 # ------------------------------------------------------------------------------------------------ environments
 def training_task(rng: np.random.Generator, cfg: Config) -> Task:
     """A training task: sim_harness.envs.tasks.sample_task with the config's start distribution."""

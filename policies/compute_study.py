@@ -28,7 +28,7 @@ from firmware_py import strict_json
 from firmware_py.config import load_config
 from policies.cli_checks import InputError, OneLineParser, exits_on_input_error, output_dir
 from policies.common import POLICIES_DIR, REPORTS_DIR
-from policies.evaluate import EPISODE_MAX_S, Case, suite_of
+from policies.suite import EPISODE_MAX_S, Case, suite_of
 from sim_harness.harness import Harness, with_overrides
 from sim_harness.soak import scale_arg
 

@@ -29,8 +29,8 @@ from policies.cli_checks import (
     read_csv_columns,
     read_json,
 )
-from policies.common import REPORTS_DIR, RUNS_DIR
-from policies.evaluate import COLOURS, LABELS
+from policies.common import REPORTS_DIR, RUNS_DIR, mean_present
+from policies.eval_report import COLOURS, LABELS
 
 WINDOW = 20_000
 SMOOTH = 3  # windows in the trailing mean that decides "reached 90 %"
@@ -97,14 +97,9 @@ def method_summary(per_seed: list[dict]) -> dict:
             "final_return_min": float(final.min()), "final_return_max": float(final.max()),
             "steps_to_90pct_final": int(s90.mean()) if s90.size == final.size else None,
             "steps_to_90pct_final_std": float(s90.std(ddof=1)) if s90.size > 1 else None,
-            "steps_per_s": _mean_or_none([r.get("steps_per_s") for r in per_seed]),
-            "wall_s": _mean_or_none([r.get("wall_s") for r in per_seed]),
-            "wall_1M_s": _mean_or_none(wall), "per_seed": per_seed}
-
-
-def _mean_or_none(values):
-    values = [v for v in values if v is not None]
-    return float(np.mean(values)) if values else None
+            "steps_per_s": mean_present([r.get("steps_per_s") for r in per_seed]),
+            "wall_s": mean_present([r.get("wall_s") for r in per_seed]),
+            "wall_1M_s": mean_present(wall), "per_seed": per_seed}
 
 
 def main(argv=None) -> dict:

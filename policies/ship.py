@@ -22,7 +22,9 @@ from firmware_py import strict_json
 from policies.cli_checks import InputError, OneLineParser, existing_dir, exits_on_input_error, output_dir
 from policies.common import POLICIES_DIR, REPORTS_DIR, load_harness_config
 from policies.curves import find_runs
-from policies.evaluate import evaluate, suite_of, summarise
+from policies.eval_report import summarise
+from policies.evaluate import evaluate
+from policies.suite import suite_of
 
 SPREAD_KEYS = ("converged_frac", "converged_frac_hard", "success_frac", "cross_track_mean_line_m",
                "cross_track_mean_sine_m", "cross_track_mean_circle_m", "cross_track_mean_m",

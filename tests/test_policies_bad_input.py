@@ -173,9 +173,10 @@ def test_evaluate_corrupt_policy_file(capsys, tmp_path, bad_onnx):
 @pytest.mark.parametrize("spec", ["los:1,nan", "los:-1,0.2", "los:x", "stochastic:{tmp}"])
 def test_evaluate_bad_controller_specs(capsys, tmp_path, spec):
     from policies import evaluate
+    from policies.cli_checks import InputError
 
     spec = spec.format(tmp=tmp_path)
-    with pytest.raises(evaluate.InputError, match="--controller"):
+    with pytest.raises(InputError, match="--controller"):
         evaluate.main(["--controller", f"x={spec}", "--out", str(tmp_path / "ev"), "--no-plots"])
 
 
@@ -252,7 +253,7 @@ def _strict_load(path: Path):
 
 def test_a_nan_figure_is_written_as_null(tmp_path):
     """A run whose return is NaN makes the controller's mean NaN: eval_summary.json says null, and stays JSON."""
-    from policies.evaluate import summarise, write_outputs
+    from policies.eval_report import summarise, write_outputs
 
     row = {"controller": "los", "case": "line_1", "kind": "line", "group": "regular", "path": "line:y=0",
            "start": "0 0 0", "converged": True, "convergence_time_s": 3.0, "cross_track_mean_m": 0.05,

@@ -7,15 +7,16 @@ import numpy as np
 import pytest
 
 from firmware_py.paths import parse_path
-from policies import evaluate
+from policies import evaluate, suite
 from policies.common import load_harness_config
+from policies.controller_specs import load_controller
 from sim_harness.envs.snake_env import SnakeEnv
 from sim_harness.metrics import track_path
 
 
 def test_suite_is_fixed_and_covers_hard_starts_and_the_papers_experiments():
     cfg = load_harness_config()
-    a, b = evaluate.make_suite(cfg, per_kind=2), evaluate.make_suite(cfg, per_kind=2)
+    a, b = suite.make_suite(cfg, per_kind=2), suite.make_suite(cfg, per_kind=2)
     assert a == b and len(a) == 6 + 9 + 2
     assert [c.kind for c in a[:6]] == ["line", "line", "sine", "sine", "circle", "circle"]
     hard = [c for c in a if c.group == "hard"]
@@ -88,9 +89,9 @@ def test_report_checks_each_target_against_its_threshold():
 def test_run_case_figures_are_run_summarys_on_the_environments_own_track():
     """run_case replays the path tracker over the head trajectory (metrics.run_summary): the same d_p and
     progress the environment tracked while it ran."""
-    cfg = evaluate.eval_config(load_harness_config())
-    controller, mode = evaluate.load_controller("los", "los", cfg)
-    case = evaluate.PAPER_EXPERIMENTS[0]
+    cfg = suite.eval_config(load_harness_config())
+    controller, mode = load_controller("los", "los", cfg)
+    case = suite.PAPER_EXPERIMENTS[0]
     row, traj = evaluate.run_case(controller, SnakeEnv(mode, config=cfg), case)
     track = track_path(parse_path(case.path), case.target_distance_m, traj.xy)
     np.testing.assert_allclose(track.d_p_m, traj.d_p_m, atol=1e-12)

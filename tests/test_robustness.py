@@ -10,7 +10,7 @@ import pytest
 
 from policies import robustness
 from policies.common import POLICIES_DIR, load_harness_config
-from policies.evaluate import Case
+from policies.suite import Case
 
 NOMINAL_POLICY = os.path.join(POLICIES_DIR, "hierarchical.onnx")
 SHORT_CASES = ["line_1", "sine_1", "circle_1", "paper_line", "paper_circle"]

@@ -248,7 +248,7 @@ def run_set(args) -> list[dict]:
 
 
 def hard_cases():
-    from policies.evaluate import make_suite  # noqa: PLC0415 - the suite's cases (policies sits above)
+    from policies.suite import make_suite  # noqa: PLC0415 - the suite's cases (policies sits above)
 
     return [c for c in make_suite(load_config(DEFAULT_CONFIG)) if c.group == "hard"]
 
