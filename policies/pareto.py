@@ -38,7 +38,10 @@ from policies.cli_checks import (
 )
 from policies.common import REPORTS_DIR, load_harness_config
 from policies.curves import find_runs
-from policies.evaluate import COLOURS, LABELS, _fmt, evaluate, suite_of, summarise
+from policies.eval_report import COLOURS, LABELS, summarise
+from policies.eval_report import fmt as _fmt
+from policies.evaluate import evaluate
+from policies.suite import suite_of
 
 # docs/baselines.md's grid (Δ m, k_p); (1.0, 0.2) is the textbook law
 LOS_GRID = ((0.15, 0.25), (0.2, 0.25), (0.2, 0.2), (0.2, 0.3), (0.25, 0.25), (0.3, 0.2), (0.3, 0.25),

@@ -12,7 +12,8 @@ import sys
 
 from policies.cli_checks import OneLineParser, existing_dir, exits_on_input_error, read_json
 from policies.common import METHODS, POLICIES_DIR, REPO_DIR, REPORTS_DIR
-from policies.evaluate import LABELS, _fmt
+from policies.eval_report import LABELS
+from policies.eval_report import fmt as _fmt
 from policies.export import read_card, write_card
 
 

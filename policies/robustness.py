@@ -42,7 +42,11 @@ from firmware_py import strict_json
 from firmware_py.config import Config
 from policies.cli_checks import InputError, OneLineParser, output_dir, positive_int
 from policies.common import POLICIES_DIR, REPORTS_DIR, load_harness_config
-from policies.evaluate import EPISODE_MAX_S, Case, _fmt, eval_config, load_controller, run_case, suite_of
+from policies.common import mean_present as _mean
+from policies.controller_specs import load_controller
+from policies.eval_report import fmt as _fmt
+from policies.evaluate import run_case
+from policies.suite import EPISODE_MAX_S, Case, eval_config, suite_of
 from sim_harness.envs.snake_env import SnakeEnv
 from sim_harness.perturb import KNOBS, PHYSICS_KNOBS, SENSING_KNOBS
 
@@ -181,11 +185,6 @@ def run_matrix(controllers: dict[str, str], settings: list[Setting], cases: list
 
 
 # --------------------------------------------------------------------------------------------- summary
-def _mean(values) -> float | None:
-    values = [v for v in values if v is not None]
-    return float(np.mean(values)) if values else None
-
-
 def summarise_setting(rows: list[dict]) -> dict:
     """Figures of one controller under one setting. Cross-track and convergence time are over the converged
     runs (a run that never converges has no 'after convergence'); the converged fraction says how many."""

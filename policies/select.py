@@ -28,8 +28,10 @@ from firmware_py import strict_json
 from policies.cli_checks import InputError, OneLineParser, exits_on_input_error
 from policies.common import METHODS, load_harness_config
 from policies.curves import find_runs
-from policies.evaluate import evaluate, suite_of, summarise
+from policies.eval_report import summarise
+from policies.evaluate import evaluate
 from policies.pareto import method_targets
+from policies.suite import suite_of
 
 TUNED_LOS = "los:0.2,0.3"  # docs/baselines.md, round 3
 
