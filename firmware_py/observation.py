@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
 from firmware_py.gait import mean_link_yaw
 
 PREVIEW_M = (0.5, 1.0)  # look-ahead arc lengths of the heading_preview layout
@@ -77,11 +78,6 @@ def layout(name: str) -> Layout:
     return LAYOUTS[name]
 
 
-def wrap_rad(angle):
-    """Wrap to (−π, π]."""
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
-
-
 def build_observations(layout_name: str, d_p_m, d_e_m, prev_joint_cmd_rad, d_e_clip_m: float,
                        head_yaw_rad=None, tangent_yaw_rad=None, tangent_ahead_rad=None,
                        los_offset_rad=None) -> np.ndarray:
@@ -98,7 +94,7 @@ def build_observations(layout_name: str, d_p_m, d_e_m, prev_joint_cmd_rad, d_e_c
         err = mean_link_yaw(np.asarray(head_yaw_rad, dtype=float), q) - np.asarray(tangent_yaw_rad, dtype=float)
         obs[:, 2] = np.sin(err)
         obs[:, 3] = np.cos(err)
-        obs[:, 4:6] = wrap_rad(np.asarray(tangent_ahead_rad, dtype=float) - np.asarray(tangent_yaw_rad)[:, None])
+        obs[:, 4:6] = wrap_angle(np.asarray(tangent_ahead_rad, dtype=float) - np.asarray(tangent_yaw_rad)[:, None])
     if lay.needs_los:
         obs[:, lay.los_index] = los_offset_rad
     obs[:, lay.size - q.shape[1]:] = q

@@ -6,6 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sim_harness  # noqa: F401  (registers the ids)
+from firmware_py.angles import wrap_angle
 from firmware_py.controllers import LineOfSight, LosParams, PlainGait
 from sim_harness.rollout import rollout
 
@@ -90,7 +91,7 @@ def test_training_starts_lie_around_the_path_at_any_heading():
         task = env.unwrapped.task
         proj = parse_path(task.path_spec).project(task.start[:2])
         offsets.append(proj.d_p_m)
-        errors.append((task.start[2] - proj.tangent_yaw_rad + np.pi) % (2 * np.pi) - np.pi)
+        errors.append(wrap_angle(task.start[2] - proj.tangent_yaw_rad))
     assert max(np.abs(offsets)) <= 2.0 + 1e-6 and max(offsets) > 1.0 and min(offsets) < -1.0
     assert max(errors) > 2.5 and min(errors) < -2.5  # heading backwards both ways
     assert np.mean(np.abs(errors) > np.pi / 2) > 0.3  # a good share facing away from the direction of travel

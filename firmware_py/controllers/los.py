@@ -13,11 +13,11 @@ started backwards on a line, LOS drifted 2.8 m the wrong way along it until it l
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
 from firmware_py.controllers.base import ControlInput, Controller, ControlOutput
 from firmware_py.gait import mean_link_yaw
 from firmware_py.schema import spec
@@ -33,11 +33,6 @@ class LosParams:
     offset_limit_rad: float = spec(copied_from="gait.offset_limit_rad")
     # |error| above this: keep turning the way it last turned (≈ 137°)
     commit_turn_rad: float = spec(1.6, 3.1416, default=2.4)
-
-
-def _wrap(angle):
-    """wrap_angle (to [−π, π)) of an array."""
-    return np.mod(np.asarray(angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
 
 
 class LosBatch:
@@ -62,11 +57,11 @@ class LosBatch:
         t = np.asarray(t_s, dtype=float)
         theta_ref = np.asarray(tangent_yaw_rad, dtype=float) - np.arctan2(np.asarray(d_p_m, dtype=float), p.lookahead_m)
         theta_bar = np.asarray(mean_link_yaw(np.asarray(head_yaw_rad, dtype=float), np.asarray(joint_cmd_rad)))
-        error = _wrap(theta_bar - theta_ref)
+        error = wrap_angle(theta_bar - theta_ref)
         dt = t - self.prev_t_s[rows]
         with_rate = self.has_prev[rows] & (dt > 0)
-        rate = np.where(with_rate, (_wrap(theta_bar - self.prev_theta_bar[rows])
-                                    - _wrap(theta_ref - self.prev_theta_ref[rows])) / np.where(with_rate, dt, 1.0), 0.0)
+        rate = np.where(with_rate, (wrap_angle(theta_bar - self.prev_theta_bar[rows])
+                                    - wrap_angle(theta_ref - self.prev_theta_ref[rows])) / np.where(with_rate, dt, 1.0), 0.0)
         self.prev_t_s[rows], self.prev_theta_bar[rows], self.prev_theta_ref[rows] = t, theta_bar, theta_ref
         self.has_prev[rows] = True
         sign = self.turn_sign[rows]

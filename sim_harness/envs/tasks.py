@@ -56,6 +56,8 @@ def _around_path_start(rng, sim: SimCfg, spec: str) -> tuple[float, float, float
         hi = min(hi, path.r_m - MIN_CENTRE_DISTANCE_M)
         lo = min(lo, hi)
     offset = float(rng.uniform(lo, hi))
+    # not wrap_angle: (−π, π] here keeps the fixed suite's backwards starts (policies/suite.py) at +3.1416, as
+    # the shipped reports list them (docs/conventions.md, angles)
     heading = tangent + float(rng.uniform(*sim.start_heading_rad))
     return (float(px - offset * math.sin(tangent)), float(py + offset * math.cos(tangent)),
             float(math.atan2(math.sin(heading), math.cos(heading))))
