@@ -24,15 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_py.angles import wrap_angle
+
 from .marker_map import MarkerMap
 
 BOARD_RADIUS_M = 0.6  # tags this near each other and facing the same way are one board (looked at between them)
 SAME_FACING_RAD = 0.1
 OUT_OF_RANGE_MARGIN_RAD = -math.pi  # the margin of a board beyond max_range_m: no angle brings it back
-
-
-def _wrap(angle):
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
 
 
 @dataclass(frozen=True)
@@ -49,7 +47,7 @@ class BoardGeometry:
         xy = np.array([m.position_m[:2] for m in markers], dtype=float).reshape(-1, 2)
         facing = np.array([m.facing_yaw_rad for m in markers], dtype=float)
         near = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) <= BOARD_RADIUS_M
-        same = np.abs(_wrap(facing[:, None] - facing[None, :])) < SAME_FACING_RAD
+        same = np.abs(wrap_angle(facing[:, None] - facing[None, :])) < SAME_FACING_RAD
         group = (near & same).astype(float)
         centres = group @ xy / group.sum(axis=1, keepdims=True)
         return cls(np.array([m.id for m in markers]), centres, np.array([m.beta_rad for m in markers], dtype=float))
@@ -79,8 +77,8 @@ def board_view(geometry: BoardGeometry, head_xy_m, head_yaw_rad, pan_limit_rad: 
     delta = geometry.centre_xy_m[None, :, :] - xy[:, None, :]  # [N, M, 2]
     bearing = np.arctan2(delta[..., 1], delta[..., 0])
     rng = np.hypot(delta[..., 0], delta[..., 1])
-    pan = _wrap(bearing - yaw[:, None])
-    oblique = np.abs(_wrap(bearing - geometry.beta_rad[None, :]))
+    pan = wrap_angle(bearing - yaw[:, None])
+    oblique = np.abs(wrap_angle(bearing - geometry.beta_rad[None, :]))
     pan_slack = min(pan_limit_rad - switch_margin_rad + slack_rad, pan_limit_rad) - np.abs(pan)
     oblique_slack = max_obliqueness_rad + slack_rad - oblique
     slack = np.where(rng <= max_range_m, np.minimum(pan_slack, oblique_slack), OUT_OF_RANGE_MARGIN_RAD)

@@ -147,7 +147,7 @@ def _residuals_and_jacobian(params: np.ndarray, world: np.ndarray, image: np.nda
     j[:, npt:2 * npt] = (fy / sigma_px) * inv[..., None] * (d[..., 1, :] - (xc[..., 1] * inv)[..., None] * d[..., 2, :])
     for row, (i, value, sigma, wraps) in enumerate(priors, start=2 * npt):
         dv = params[:, i] - value
-        r[:, row] = ((dv + math.pi) % (2 * math.pi) - math.pi if wraps else dv) / sigma
+        r[:, row] = (wrap_angle(dv) if wraps else dv) / sigma
         j[:, row, i] = 1.0 / sigma
     return r, j, valid
 
