@@ -35,6 +35,7 @@ import torch
 from onnx import TensorProto, helper, numpy_helper
 
 from firmware_py import strict_json
+from firmware_py.atomic_file import atomic_path, write_text_atomic
 from firmware_py.controllers.policy_card import CARD_FORMAT, CARD_METADATA_KEY, card_json
 from firmware_py.git_commit import git_commit
 from firmware_py.observation import LAYOUTS, layout
@@ -236,11 +237,9 @@ def write_card(onnx_path: str, card: dict, model: onnx.ModelProto | None = None)
     del model.metadata_props[:]
     model.metadata_props.extend(keep)
     model.metadata_props.append(onnx.StringStringEntryProto(key=CARD_METADATA_KEY, value=strict_json.dumps(card, sort_keys=True)))
-    tmp = onnx_path + ".tmp"
-    onnx.save(model, tmp)
-    os.replace(tmp, onnx_path)
-    with open(os.path.splitext(onnx_path)[0] + ".json", "w") as f:
-        f.write(card_json(card) + "\n")
+    with atomic_path(onnx_path, suffix=".onnx") as tmp:  # a daemon starting now reads the old model or the new
+        onnx.save(model, tmp)
+    write_text_atomic(os.path.splitext(onnx_path)[0] + ".json", card_json(card) + "\n")
 
 
 def read_card(onnx_path: str) -> dict:
