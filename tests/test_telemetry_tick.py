@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from firmware_py.telemetry.schemas import TICK_SCHEMA
-from firmware_py.telemetry.tick_record import HeadEstimateNow, HeadFix, tick_message
+from firmware_py.telemetry.tick_record import HeadEstimateNow, HeadFix, TickValues, tick_message
 from tests.test_foxglove import validate
 
 
@@ -14,7 +14,7 @@ def message(**overrides):
               "controller_kind": "policy", "d_p_m": 0.1, "d_e_m": 3.9, "phi_o_rad": -0.05,
               "joint_cmd_rad": [0.0] * 8, "compute_s": 0.0012, "period_s": 0.02, "deadline_miss": False,
               "policy_step": True, "new_fix": False}
-    return tick_message(**{**values, **overrides})
+    return tick_message(TickValues(**{**values, **overrides}))
 
 
 def test_the_message_has_every_schema_field_it_fills_and_validates():

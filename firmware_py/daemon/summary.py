@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from firmware_py.telemetry.tick_record import HeadEstimateNow, HeadFix, tick_message
+from firmware_py.telemetry.tick_record import HeadEstimateNow, HeadFix, TickValues, tick_message
 
 
 def daemon_summary(d: Any) -> dict:
@@ -54,7 +54,7 @@ def localisation_summary(d) -> dict:
 def tick_record(d, t_s: float, compute_s: float, deadline_miss: bool) -> dict:
     """`d`: a Daemon, at the end of its tick at t_s."""
     fix, ps, head = d.fix, d.path_state, d.head_pose(t_s)
-    return tick_message(
+    return tick_message(TickValues(
         t_s=t_s, tick=d.tick_index, state=d.sm.state.value, frame_id=d.frame_id,
         located_frame_id=None if d.located is None else d.located.frame.frame_id,
         detection_ids=d.loc.last_detection_ids(),
@@ -65,4 +65,4 @@ def tick_record(d, t_s: float, compute_s: float, deadline_miss: bool) -> dict:
         controller_kind=d.controller.name, d_p_m=None if ps is None else ps.d_p_m,
         d_e_m=None if ps is None else ps.d_e_m, phi_o_rad=d.follower.output.gait_offset_rad,
         joint_cmd_rad=d.joint_cmd.tolist(), compute_s=compute_s, period_s=d.tick_period_s,
-        deadline_miss=deadline_miss, policy_step=d.policy_step_ran, new_fix=d.new_fix)
+        deadline_miss=deadline_miss, policy_step=d.policy_step_ran, new_fix=d.new_fix))

@@ -24,31 +24,52 @@ class HeadEstimateNow:
     sigma_yaw_rad: float
 
 
-def tick_message(*, t_s: float, tick: int, state: str, frame_id: int | None, located_frame_id: int | None,
-                 detection_ids: list,
-                 fix: HeadFix | None, head: HeadEstimateNow | None, pan_cmd_rad: float,
-                 pan_meas_rad: float | None, controller_kind: str, d_p_m: float | None, d_e_m: float | None,
-                 phi_o_rad: float, joint_cmd_rad: list, compute_s: float, period_s: float, deadline_miss: bool,
-                 policy_step: bool, new_fix: bool) -> dict:
-    """`frame_id`: the frame handed to localisation on this tick; `located_frame_id`: the frame whose result the
-    loop took on this tick (the worker's results arrive a tick or more after their frame; None: none taken), the
-    one `detection_ids` and a new fix come from. `policy_step`: a policy step ran on this tick (the target check,
-    then controller.act); `new_fix`: a new marker fix arrived on this tick."""
+@dataclass(frozen=True, slots=True)
+class TickValues:
+    """What one tick reports. `frame_id`: the frame handed to localisation on this tick; `located_frame_id`: the
+    frame whose result the loop took on this tick (the worker's results arrive a tick or more after their frame;
+    None: none taken), the one `detection_ids` and a new fix come from. `policy_step`: a policy step ran on this
+    tick (the target check, then controller.act); `new_fix`: a new marker fix arrived on this tick."""
+    t_s: float
+    tick: int
+    state: str
+    frame_id: int | None
+    located_frame_id: int | None
+    detection_ids: list
+    fix: HeadFix | None
+    head: HeadEstimateNow | None
+    pan_cmd_rad: float
+    pan_meas_rad: float | None
+    controller_kind: str
+    d_p_m: float | None
+    d_e_m: float | None
+    phi_o_rad: float
+    joint_cmd_rad: list
+    compute_s: float
+    period_s: float
+    deadline_miss: bool
+    policy_step: bool
+    new_fix: bool
+
+
+def tick_message(v: TickValues) -> dict:
+    """The /tick message of one tick's values (flags as JSON booleans, times in ms where the schema says so)."""
+    fix, t_s = v.fix, v.t_s
     return {
         "t_s": t_s,
-        "tick": tick,
-        "state": state,
-        "policy_step": bool(policy_step),
-        "new_fix": bool(new_fix),
-        "frame_id": frame_id,
-        "detections": {"frame_id": located_frame_id, "count": len(detection_ids), "ids": detection_ids,
+        "tick": v.tick,
+        "state": v.state,
+        "policy_step": bool(v.policy_step),
+        "new_fix": bool(v.new_fix),
+        "frame_id": v.frame_id,
+        "detections": {"frame_id": v.located_frame_id, "count": len(v.detection_ids), "ids": v.detection_ids,
                        "used_id": None if fix is None else fix.marker_id,
                        "fix_age_s": None if fix is None else t_s - fix.stamp_s},
-        "head_pose": _head_pose(t_s, fix, head),
-        "pan": {"cmd_rad": pan_cmd_rad, "meas_rad": pan_meas_rad},
-        "controller": {"kind": controller_kind, "d_p_m": d_p_m, "d_e_m": d_e_m, "phi_o_rad": phi_o_rad},
-        "joints": {"cmd_rad": joint_cmd_rad},
-        "timing": {"compute_ms": compute_s * 1e3, "period_ms": period_s * 1e3, "deadline_miss": bool(deadline_miss)},
+        "head_pose": _head_pose(t_s, fix, v.head),
+        "pan": {"cmd_rad": v.pan_cmd_rad, "meas_rad": v.pan_meas_rad},
+        "controller": {"kind": v.controller_kind, "d_p_m": v.d_p_m, "d_e_m": v.d_e_m, "phi_o_rad": v.phi_o_rad},
+        "joints": {"cmd_rad": v.joint_cmd_rad},
+        "timing": {"compute_ms": v.compute_s * 1e3, "period_ms": v.period_s * 1e3, "deadline_miss": bool(v.deadline_miss)},
     }
 
 
