@@ -32,7 +32,10 @@ class Projection:
 
 
 class Path(ABC):
-    spec: str
+    @property
+    @abstractmethod
+    def spec(self) -> str:
+        """The spec `parse_path` reads back (`line:y=0.8`)."""
 
     @abstractmethod
     def project(self, xy: np.ndarray, s_hint_m: float | None = None) -> Projection:
@@ -299,23 +302,29 @@ class PathBatch:
         self.param[i] = path.y_m if isinstance(path, Line) else path.r_m if isinstance(path, Circle) else 0.0
         self._sine_rows = np.flatnonzero(self.kind == 1)
         self._lines, self._circles = np.flatnonzero(self.kind == 0), np.flatnonzero(self.kind == 2)
-        sines = [self.paths[k] for k in self._sine_rows]
+        sines = [p for p in (self.paths[k] for k in self._sine_rows) if isinstance(p, Sine)]
         if not sines:
             self._sines = None
             return
         width = max(p.tables.x_of_s.shape[1] for p in sines)  # x(s) rows differ in length: pad with their end
         x_of_s = np.stack([np.pad(p.tables.x_of_s[0], (0, width - p.tables.x_of_s.shape[1]), mode="edge")
                            for p in sines])
-        self._sines = SineTables(*(np.concatenate([getattr(p.tables, f) for p in sines])
-                                   for f in ("a_m", "w_rad_m", "phi_m", "y_m", "s_m")), x_of_s,
-                                 np.concatenate([p.tables.s_first_m for p in sines]))
+        a_m, w_rad_m, phi_m, y_m, s_m = (np.concatenate([getattr(p.tables, f) for p in sines])
+                                         for f in ("a_m", "w_rad_m", "phi_m", "y_m", "s_m"))
+        self._sines = SineTables(a_m, w_rad_m, phi_m, y_m, s_m, x_of_s, np.concatenate([p.tables.s_first_m for p in sines]))
+
+    def _sine_tables(self) -> SineTables:
+        """The sine slots' tables (called only where a slot holds a sine: set() built them)."""
+        if self._sines is None:
+            raise LookupError("no sine in this PathBatch")
+        return self._sines
 
     def _sines_of(self, rows: np.ndarray, sel: np.ndarray) -> SineTables:
         """The tables of the sine slots rows[sel] (all of them, in order, needs no copy: the training step)."""
+        t = self._sine_tables()
         if np.array_equal(rows[sel], self._sine_rows):
-            return self._sines
+            return t
         k = np.searchsorted(self._sine_rows, rows[sel])
-        t = self._sines
         return SineTables(t.a_m[k], t.w_rad_m[k], t.phi_m[k], t.y_m[k], t.s_m[k], t.x_of_s[k], t.s_first_m[k])
 
     def _by_kind(self, rows: np.ndarray | None):
@@ -365,7 +374,7 @@ class PathBatch:
             out[c] = circle_points(np.repeat(self.param[c], len(ahead)), s_ahead[c].ravel())[1].reshape(-1, len(ahead))
         rows = self._sine_rows
         if rows.size:
-            t, k = self._sines, np.repeat(np.arange(rows.size), len(ahead))
+            t, k = self._sine_tables(), np.repeat(np.arange(rows.size), len(ahead))
             x = _lerp_rows(t.x_of_s, t.s_first_m[k], Sine.S_STEP_M, s_ahead[rows].ravel(), k)
             out[rows] = sine_tangent_yaw(t.a_m[k], t.w_rad_m[k], x).reshape(-1, len(ahead))
         return out  # lines: 0

@@ -34,7 +34,10 @@ class ControlOutput:
     joint_angles_rad: np.ndarray | None = None
 
     def check_finite(self) -> ControlOutput:
-        values = [self.gait_offset_rad] if self.gait_offset_rad is not None else list(self.joint_angles_rad)
+        if self.gait_offset_rad is not None:
+            values = [self.gait_offset_rad]
+        else:
+            values = [] if self.joint_angles_rad is None else list(self.joint_angles_rad)
         if not all(math.isfinite(float(v)) for v in values):
             raise ControllerFault(f"controller output is not finite: {values}")
         return self
