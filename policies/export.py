@@ -34,9 +34,7 @@ import onnx
 import torch
 from onnx import TensorProto, helper, numpy_helper
 
-from firmware_py import strict_json
-from firmware_py.atomic_file import atomic_path, write_text_atomic
-from firmware_py.controllers.policy_card import CARD_FORMAT, CARD_METADATA_KEY, card_json
+from firmware_py.controllers.policy_card import CARD_FORMAT
 from firmware_py.git_commit import git_commit
 from firmware_py.observation import LAYOUTS, layout
 from policies.cli_checks import InputError, OneLineParser, existing_dir, exits_on_input_error, read_json
@@ -49,6 +47,7 @@ from policies.common import (
     method_config,
     with_overrides,
 )
+from policies.model_card import write_card
 
 OPSET = 17
 IR_VERSION = 8  # onnxruntime ≥ 1.10 reads it; the robot's runtime may be older than the training machine's
@@ -228,26 +227,6 @@ def residual_card(cfg, p: ActorParams) -> dict:
     return {"authority_rad": p.residual_authority_rad, "los_feature": "los_offset_rad",
             "los_feature_index": p.residual_index, "los": dataclasses.asdict(cfg.controller.los),
             "law": "phi_o = clip(phi_LOS + authority_rad * a, -offset_limit_rad, offset_limit_rad), a in [-1, 1]"}
-
-
-def write_card(onnx_path: str, card: dict, model: onnx.ModelProto | None = None) -> None:
-    """Store the card in the ONNX metadata (replacing an older one) and as JSON beside the file."""
-    model = model or onnx.load(onnx_path)
-    keep = [p for p in model.metadata_props if p.key != CARD_METADATA_KEY]
-    del model.metadata_props[:]
-    model.metadata_props.extend(keep)
-    model.metadata_props.append(onnx.StringStringEntryProto(key=CARD_METADATA_KEY, value=strict_json.dumps(card, sort_keys=True)))
-    with atomic_path(onnx_path, suffix=".onnx") as tmp:  # a daemon starting now reads the old model or the new
-        onnx.save(model, tmp)
-    write_text_atomic(os.path.splitext(onnx_path)[0] + ".json", card_json(card) + "\n")
-
-
-def read_card(onnx_path: str) -> dict:
-    model = onnx.load(onnx_path)
-    for p in model.metadata_props:
-        if p.key == CARD_METADATA_KEY:
-            return json.loads(p.value)
-    raise ValueError(f"{onnx_path}: no model card")
 
 
 def export_model(model, vecnormalize, method: str, out_path: str, cfg=None, training: dict | None = None,

@@ -14,7 +14,8 @@ from firmware_py.controllers.onnx_policy import OnnxPolicy, PolicyLoadError
 from firmware_py.daemon.factory import policy_expectation
 from firmware_py.observation import layout
 from policies.common import load_harness_config, make_env
-from policies.export import TorchActor, actor_params, export_model, read_card
+from policies.export import TorchActor, actor_params, export_model
+from policies.model_card import read_card
 from policies.train import CLIP_OBS, NET_ARCH, BoundedMeanPolicy
 
 

@@ -18,7 +18,8 @@ from firmware_py.daemon.follow import PathFollower
 from firmware_py.observation import layout
 from firmware_py.path_tracker import PathState
 from policies.common import load_harness_config, make_batched_env, method_config
-from policies.export import TorchActor, actor_params, export_model, read_card
+from policies.export import TorchActor, actor_params, export_model
+from policies.model_card import read_card
 from policies.train import CLIP_OBS, NET_ARCH, BoundedMeanPolicy
 from sim_harness.envs.snake_env import SnakeEnv
 from sim_harness.rollout import rollout
