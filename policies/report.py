@@ -14,7 +14,7 @@ from policies.cli_checks import OneLineParser, existing_dir, exits_on_input_erro
 from policies.common import METHODS, POLICIES_DIR, REPO_DIR, REPORTS_DIR
 from policies.eval_report import LABELS
 from policies.eval_report import fmt as _fmt
-from policies.export import read_card, write_card
+from policies.model_card import read_card, write_card
 
 
 def _load(path):
