@@ -131,11 +131,18 @@ EVERY_KIND = {
 }
 
 
+# make test runs the kinds whose answer involves the controller: the gait slowing on a frozen camera, driving on
+# the estimate through an occlusion, the policy's own NaN (and a bug in it: the bug test above). The device and
+# link kinds are the drivers' and supervisors' answer, the same under any controller: tests/test_faults.py checks
+# each of them in detail in make test; here they repeat with the policy in make test-all.
+FAST_KINDS = ("camera_freeze", "marker_occlusion", "policy_nan")
+
+
 def test_every_fault_kind_is_in_the_shipped_policy_matrix():
-    assert set(EVERY_KIND) == set(KINDS)
+    assert set(EVERY_KIND) == set(KINDS) and set(FAST_KINDS) <= set(KINDS)
 
 
-@pytest.mark.parametrize("kind", list(EVERY_KIND))
+@pytest.mark.parametrize("kind", [k if k in FAST_KINDS else pytest.param(k, marks=pytest.mark.slow) for k in EVERY_KIND])
 def test_every_fault_kind_with_the_shipped_policy(tmp_path, kind):
     spec, stops_as = EVERY_KIND[kind]
     r = run_policy(tmp_path, spec, duration_s=ONSET_S + 1.5)

@@ -1,5 +1,6 @@
 """The robustness matrix (policies.robustness): settings from the config's ranges, a tiny matrix end to end
-(short suite, two knobs, LOS and the nominal policy), the targets' verdicts, and one-line errors for bad flags."""
+(tiny suite, the camera-latency knob, LOS and the nominal policy; the two-knob matrix with its combined
+setting in make test-all), the targets' verdicts, and one-line errors for bad flags."""
 import csv
 import dataclasses
 import itertools
@@ -15,7 +16,9 @@ from policies.suite import Case
 NOMINAL_POLICY = os.path.join(POLICIES_DIR, "hierarchical.onnx")
 SHORT_CASES = ["line_1", "sine_1", "circle_1", "paper_line", "paper_circle"]
 # physics_hard and slow_noisy_camera would each set one knob here (already an edge): left out
-TINY_SETTINGS = ["nominal", "mass=0.8", "mass=1.3", "camera_latency_s=0", "camera_latency_s=0.12", "all_hard"]
+# make test's matrix: one sensing knob (it must reach LOS too, which steers on the daemon's estimate), 30 runs;
+# the two-knob matrix (mass too, and their combined setting; make_settings is tested above) is 60, in make test-all
+TINY_SETTINGS = ["nominal", "camera_latency_s=0", "camera_latency_s=0.12"]
 
 
 def _with_range(cfg, **ranges):
@@ -53,12 +56,21 @@ def test_combined_settings_put_each_knob_at_its_hard_edge():
 
 
 # ----------------------------------------------------------------------------------------- the matrix
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
+def _tiny_matrix(tmp_path_factory, knobs: str):
     out = str(tmp_path_factory.mktemp("robustness"))
-    result = robustness.main(["--suite", "tiny", "--knobs", "mass,camera_latency_s", "--controller", "los",
+    result = robustness.main(["--suite", "tiny", "--knobs", knobs, "--controller", "los",
                               "--controller", f"nominal={NOMINAL_POLICY}", "--workers", "2", "--out", out])
     return out, result
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return _tiny_matrix(tmp_path_factory, "camera_latency_s")
+
+
+@pytest.fixture(scope="module")
+def two_knobs(tmp_path_factory):
+    return _tiny_matrix(tmp_path_factory, "mass,camera_latency_s")
 
 
 def _read_csv(path):
@@ -89,12 +101,21 @@ def _figures(runs, controller, setting):
 
 
 @pytest.mark.parametrize("controller", ["los", "nominal"])
-@pytest.mark.parametrize("setting", ["mass=1.3", "camera_latency_s=0.12"])
-def test_a_perturbation_changes_every_controllers_figures(tiny, controller, setting):
-    """Physics (mass) and sensing (latency) both reach every controller: LOS steers on the daemon's estimate
-    too, not on the true pose."""
+def test_a_perturbation_changes_every_controllers_figures(tiny, controller):
+    """Sensing (latency) reaches every controller: LOS steers on the daemon's estimate too, not on the true
+    pose."""
     runs = _read_csv(os.path.join(tiny[0], "robustness_runs.csv"))
-    assert _figures(runs, controller, setting) != _figures(runs, controller, "nominal")
+    assert _figures(runs, controller, "camera_latency_s=0.12") != _figures(runs, controller, "nominal")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["los", "nominal"])
+def test_physics_and_the_combined_setting_change_every_controllers_figures(two_knobs, controller):
+    runs = _read_csv(os.path.join(two_knobs[0], "robustness_runs.csv"))
+    settings = ["nominal", "mass=0.8", "mass=1.3", "camera_latency_s=0", "camera_latency_s=0.12", "all_hard"]
+    assert list(dict.fromkeys(r["setting"] for r in runs)) == settings
+    for setting in ("mass=1.3", "all_hard"):
+        assert _figures(runs, controller, setting) != _figures(runs, controller, "nominal")
 
 
 def test_markdown_reports_each_target_for_the_policy(tiny):
