@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from firmware_py.paths import Path, PathBatch, as_points
 
@@ -92,7 +93,7 @@ class TrackerBatch:
         """The end point of every robot [N, 2] (provisional before the join)."""
         return self.paths.points_at(self._s_end_m())[0]
 
-    def reset(self, i: int, path: Path, start_xy, target_distance_m: float) -> None:
+    def reset(self, i: int, path: Path, start_xy: ArrayLike, target_distance_m: float) -> None:
         """Slot i starts on `path` at start_xy, its target `target_distance_m` of followed path ahead of where
         it joins the path."""
         self.paths.set(i, path)
@@ -147,12 +148,12 @@ class PathTracker:
     def target_xy(self) -> np.ndarray:
         return self._batch.target_xy[0].copy()
 
-    def reset(self, start_xy) -> PathState:
+    def reset(self, start_xy: ArrayLike) -> PathState:
         self._batch.reset(0, self.path, start_xy, self.target_distance_m)
         return self.update(start_xy)
 
-    def update(self, xy) -> PathState:
+    def update(self, xy: ArrayLike) -> PathState:
         return self._batch.update(as_points(xy)).of(0)
 
-    def reached(self, xy, state: PathState, tolerance_m: float) -> bool:
+    def reached(self, xy: ArrayLike, state: PathState, tolerance_m: float) -> bool:
         return bool(self._batch.reached(as_points(xy), np.array([state.d_e_m]), tolerance_m)[0])

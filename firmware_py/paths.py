@@ -15,6 +15,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 ACCEPTED_SPECS = "line:y=Y | sine:a=A,w=W,phi=PHI | circle:r=R (metres, rad/m)"
 
@@ -38,7 +39,7 @@ class Path(ABC):
         """The spec `parse_path` reads back (`line:y=0.8`)."""
 
     @abstractmethod
-    def project(self, xy: np.ndarray, s_hint_m: float | None = None) -> Projection:
+    def project(self, xy: ArrayLike, s_hint_m: float | None = None) -> Projection:
         """Closest point of the path to `xy`. `s_hint_m` picks the branch of periodic paths (circles)."""
 
     @abstractmethod
@@ -62,7 +63,7 @@ def _signed(xy: np.ndarray, closest: np.ndarray, yaw) -> np.ndarray:
     return (xy[:, 1] - closest[:, 1]) * np.cos(yaw) - (xy[:, 0] - closest[:, 0]) * np.sin(yaw)
 
 
-def as_points(xy) -> np.ndarray:
+def as_points(xy: ArrayLike) -> np.ndarray:
     return np.asarray(xy, dtype=float).reshape(-1, 2)
 
 
@@ -161,7 +162,7 @@ def sine_points(t: SineTables, s_m: np.ndarray):
     return (np.stack([x, t.a_m * np.sin(t.w_rad_m * x) + t.phi_m], axis=1), sine_tangent_yaw(t.a_m, t.w_rad_m, x))
 
 
-def _projection(parts) -> Projection:
+def _projection(parts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> Projection:
     closest, yaw, s, d_p = parts
     return Projection(closest[0], float(yaw[0]), float(s[0]), float(d_p[0]))
 
@@ -174,13 +175,13 @@ class Line(Path):
     def spec(self) -> str:
         return f"line:y={self.y_m:g}"
 
-    def project(self, xy, s_hint_m=None):
+    def project(self, xy: ArrayLike, s_hint_m: float | None = None) -> Projection:
         return _projection(project_lines(np.array([self.y_m]), as_points(xy)))
 
-    def point_at(self, s_m):
+    def point_at(self, s_m: float) -> np.ndarray:
         return np.array([s_m, self.y_m])
 
-    def tangent_yaw_at(self, s_m):
+    def tangent_yaw_at(self, s_m: float) -> float:
         return 0.0
 
 
@@ -192,14 +193,14 @@ class Circle(Path):
     def spec(self) -> str:
         return f"circle:r={self.r_m:g}"
 
-    def project(self, xy, s_hint_m=None):
+    def project(self, xy: ArrayLike, s_hint_m: float | None = None) -> Projection:
         hint = None if s_hint_m is None else np.array([float(s_hint_m)])
         return _projection(project_circles(np.array([self.r_m]), as_points(xy), hint))
 
-    def point_at(self, s_m):
+    def point_at(self, s_m: float) -> np.ndarray:
         return circle_points(np.array([self.r_m]), np.array([float(s_m)]))[0][0]
 
-    def tangent_yaw_at(self, s_m):
+    def tangent_yaw_at(self, s_m: float) -> float:
         return float(circle_points(np.array([self.r_m]), np.array([float(s_m)]))[1][0])
 
 
@@ -223,20 +224,20 @@ class Sine(Path):
                                  self._y[None, :], self._s[None, :], np.interp(s_grid, self._s, self._x)[None, :],
                                  np.array([self._s[0]]))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"Sine({self.spec})"
 
     @property
     def spec(self) -> str:
         return f"sine:a={self.a_m:g},w={self.w_rad_m:g},phi={self.phi_m:g}"
 
-    def _f(self, x):
+    def _f(self, x: np.ndarray) -> np.ndarray:
         return self.a_m * np.sin(self.w_rad_m * x) + self.phi_m
 
-    def _df(self, x):
+    def _df(self, x: np.ndarray) -> np.ndarray:
         return self.a_m * self.w_rad_m * np.cos(self.w_rad_m * x)
 
-    def project(self, xy, s_hint_m=None):
+    def project(self, xy: ArrayLike, s_hint_m: float | None = None) -> Projection:
         return _projection(project_sines(self.tables, as_points(xy)))
 
     def sample(self, s_from_m: float, s_to_m: float, step_m: float = 0.01) -> np.ndarray:
@@ -244,10 +245,10 @@ class Sine(Path):
         x = _lerp_rows(self.tables.x_of_s, self.tables.s_first_m[0], self.S_STEP_M, s, np.zeros(len(s), dtype=int))
         return np.stack([x, self._f(x)], axis=1)
 
-    def point_at(self, s_m):
+    def point_at(self, s_m: float) -> np.ndarray:
         return sine_points(self.tables, np.array([float(s_m)]))[0][0]
 
-    def tangent_yaw_at(self, s_m):
+    def tangent_yaw_at(self, s_m: float) -> float:
         return float(sine_points(self.tables, np.array([float(s_m)]))[1][0])
 
 
