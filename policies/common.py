@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import subprocess
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -85,12 +84,16 @@ def with_overrides(cfg: Config, items: list[str]) -> Config:
         raise OverrideError(str(exc)) from None
 
 
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "-C", REPO_DIR, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=False)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+def mean_present(values) -> float | None:
+    """The mean of the values that are not None (a run without the figure has None); None if there are none."""
+    present = [v for v in values if v is not None]
+    return float(np.mean(present)) if present else None
+
+
+def median_present(values) -> float | None:
+    """The median of the values that are not None; None if there are none."""
+    present = [v for v in values if v is not None]
+    return float(np.median(present)) if present else None
 
 
 # ------------------------------------------------------------------------------------------------ environments

@@ -34,8 +34,8 @@ import onnx
 import torch
 from onnx import TensorProto, helper, numpy_helper
 
-from firmware_py import strict_json
-from firmware_py.controllers.policy_card import CARD_FORMAT, CARD_METADATA_KEY, card_json
+from firmware_py.controllers.policy_card import CARD_FORMAT
+from firmware_py.git_commit import git_commit
 from firmware_py.observation import LAYOUTS, layout
 from policies.cli_checks import InputError, OneLineParser, existing_dir, exits_on_input_error, read_json
 from policies.common import (
@@ -43,11 +43,11 @@ from policies.common import (
     METHODS,
     POLICIES_DIR,
     action_limits,
-    git_commit,
     load_harness_config,
     method_config,
     with_overrides,
 )
+from policies.model_card import write_card
 
 OPSET = 17
 IR_VERSION = 8  # onnxruntime ≥ 1.10 reads it; the robot's runtime may be older than the training machine's
@@ -227,28 +227,6 @@ def residual_card(cfg, p: ActorParams) -> dict:
     return {"authority_rad": p.residual_authority_rad, "los_feature": "los_offset_rad",
             "los_feature_index": p.residual_index, "los": dataclasses.asdict(cfg.controller.los),
             "law": "phi_o = clip(phi_LOS + authority_rad * a, -offset_limit_rad, offset_limit_rad), a in [-1, 1]"}
-
-
-def write_card(onnx_path: str, card: dict, model: onnx.ModelProto | None = None) -> None:
-    """Store the card in the ONNX metadata (replacing an older one) and as JSON beside the file."""
-    model = model or onnx.load(onnx_path)
-    keep = [p for p in model.metadata_props if p.key != CARD_METADATA_KEY]
-    del model.metadata_props[:]
-    model.metadata_props.extend(keep)
-    model.metadata_props.append(onnx.StringStringEntryProto(key=CARD_METADATA_KEY, value=strict_json.dumps(card, sort_keys=True)))
-    tmp = onnx_path + ".tmp"
-    onnx.save(model, tmp)
-    os.replace(tmp, onnx_path)
-    with open(os.path.splitext(onnx_path)[0] + ".json", "w") as f:
-        f.write(card_json(card) + "\n")
-
-
-def read_card(onnx_path: str) -> dict:
-    model = onnx.load(onnx_path)
-    for p in model.metadata_props:
-        if p.key == CARD_METADATA_KEY:
-            return json.loads(p.value)
-    raise ValueError(f"{onnx_path}: no model card")
 
 
 def export_model(model, vecnormalize, method: str, out_path: str, cfg=None, training: dict | None = None,
