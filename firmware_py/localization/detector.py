@@ -386,7 +386,7 @@ class TagDetector:
         return list(dets.values())
 
     def _search(self, gray: np.ndarray, intr: CameraIntrinsics, tag_size_m: float, anchors: dict[int, np.ndarray],
-                margin_px: float, found: dict[int, Detection]) -> None:
+                margin_px: float | None, found: dict[int, Detection]) -> None:
         """Detect in merged crops around `anchors` (id → corners); adds new ids to `found`."""
         if not anchors:
             return

@@ -19,11 +19,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from firmware_py.compute_scale import ComputeStretch, spin_releasing_gil
-from firmware_py.devices.base import Frame
 
 from .detector import Detection, DetectWork, TagDetector
 from .estimator import (
@@ -42,6 +42,17 @@ from .synthetic import TagPlacement, render_tags, tag_pose_in_camera
 
 EXPECTED_SLACK_PX = 48.0  # tags this far outside the predicted view are searched too, if the found ones say so
 WARM_UP_RANGE_M = 1.5  # the warm-up frame shows the first mapped board from this far, square on
+
+
+class Frame(Protocol):
+    """What localisation needs of a camera frame (firmware_py.devices.base.Frame has it; localisation does not
+    import the devices: the import contract keeps them independent)."""
+
+    @property
+    def image(self) -> np.ndarray: ...  # grey or BGR
+
+    @property
+    def stamp_s(self) -> float: ...  # its exposure, on the daemon's clock
 
 
 @dataclass(frozen=True)

@@ -28,10 +28,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from firmware_py.compute_scale import ComputeStretch
-from firmware_py.devices.base import Frame
 
 from .estimator import GateStats, PosePrior
-from .localizer import Localizer, Located
+from .localizer import Frame, Localizer, Located
 
 START_TIMEOUT_S = 30.0  # the warm-up (a synthetic full scan and solve) takes well under a second
 STOP_TIMEOUT_S = 2.0
