@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
+from firmware_py.angles import wrap_angle
 from firmware_py.config import load_config
 from firmware_py.localization.board_view import BoardGeometry, board_view
-from firmware_py.localization.marker_map import load_marker_map
+from firmware_py.localization.marker_map import load_marker_map, marker_map_from_dict
 from firmware_py.localization.pan_aim import PanAim
 from sim_harness.envs.snake_env import DEFAULT_CONFIG, SnakeEnv
 
@@ -23,25 +24,39 @@ def _poses(n: int, seed: int = 0) -> np.ndarray:
     return np.stack([rng.uniform(-3.0, 8.0, n), rng.uniform(-4.0, 4.0, n), rng.uniform(-math.pi, math.pi, n)], 1)
 
 
-def test_board_centres_are_pan_aims():
-    aim = PanAim(MAP, CFG.pan.limit_rad, MARGIN, "marker", OBLIQUE, EST.max_range_m)
-    geo = BoardGeometry.of(MAP)
-    for k, marker_id in enumerate(geo.ids):
-        np.testing.assert_allclose(geo.centre_xy_m[k], aim.board_centre(MAP.get(int(marker_id))), atol=1e-12)
+def test_a_board_is_the_tags_within_0_6_m_facing_the_same_way():
+    """Two tags 0.4 m apart facing the same way are one board, looked at between them; a tag 0.4 m away facing
+    another way, or 0.8 m away, is its own."""
+    tags = [(0, [0.0, 3.0], -math.pi / 2), (1, [0.4, 3.0], -math.pi / 2), (2, [0.8, 3.0], 0.0), (3, [1.6, 3.0], -math.pi / 2)]
+    geo = BoardGeometry.of(marker_map_from_dict({"tag_family": "tag36h11", "tag_size_m": 0.24, "markers": [
+        {"id": i, "position_m": [*xy, 0.25], "facing_yaw_rad": f} for i, xy, f in tags]}))
+    np.testing.assert_allclose(geo.centre_xy_m, [[0.2, 3.0], [0.2, 3.0], [0.8, 3.0], [1.6, 3.0]], atol=1e-12)
+    np.testing.assert_array_equal(geo.same_board(0), [True, True, False, False])
+
+
+def _the_documented_rule(geo, k, x, y, yaw, slack):
+    """The module docstring's rule, one board and one pose at a time in scalar maths (the test's oracle)."""
+    cx, cy = geo.centre_xy_m[k]
+    bearing = math.atan2(cy - y, cx - x)
+    return (math.hypot(cx - x, cy - y) <= EST.max_range_m
+            and abs(wrap_angle(bearing - yaw)) <= min(CFG.pan.limit_rad - MARGIN + slack, CFG.pan.limit_rad)
+            and abs(wrap_angle(bearing - geo.beta_rad[k])) <= OBLIQUE + slack)
 
 
 @pytest.mark.parametrize("slack_deg", [0.0, 10.0])
-def test_keepable_agrees_with_pan_aims_rule_everywhere(slack_deg):
-    """2,000 head poses over and around the arena × every marker: the same verdict as PanAim._feasible."""
+def test_keepable_is_the_documented_rule_and_pan_aims_everywhere(slack_deg):
+    """2,000 head poses over and around the arena × every marker: board_view's verdict is the documented rule,
+    and PanAim (whose hand-over asks it, with the switch margin) gets the same one."""
     aim = PanAim(MAP, CFG.pan.limit_rad, MARGIN, "marker", OBLIQUE, EST.max_range_m)
     geo = BoardGeometry.of(MAP)
     poses = _poses(2000)
     slack = math.radians(slack_deg)
     view = board_view(geo, poses[:, :2], poses[:, 2], CFG.pan.limit_rad, EST.max_range_m, OBLIQUE, MARGIN, slack)
-    theirs = np.array([[aim._feasible(MAP.get(int(i)), p[:2], p[2], slack) for i in geo.ids] for p in poses])
-    assert theirs.any() and not theirs.all()  # both verdicts occur
-    np.testing.assert_array_equal(view.keepable, theirs)
-    np.testing.assert_array_equal(view.visible, theirs.any(axis=1))
+    rule = np.array([[_the_documented_rule(geo, k, *p, slack) for k in range(len(geo.ids))] for p in poses])
+    assert rule.any() and not rule.all()  # both verdicts occur
+    np.testing.assert_array_equal(view.keepable, rule)
+    np.testing.assert_array_equal(view.visible, rule.any(axis=1))
+    np.testing.assert_array_equal(np.array([aim.keepable(p[:2], p[2], slack) for p in poses]), rule)
 
 
 def test_margin_says_how_far_inside_the_rules_the_best_board_is():

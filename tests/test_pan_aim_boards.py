@@ -100,3 +100,20 @@ def test_a_larger_sigma_looks_wider():
     narrow = [a.look(k * TICK_S, YAW, HERE, 0.01, 0.002) for k in range(15)]  # A's first leg: 0.3 s
     wide = [b.look(k * TICK_S, YAW, HERE, 0.3, 0.05) for k in range(15)]
     assert max(abs(c - bearing) for c in narrow) <= 0.15 + 1e-6 < 0.45 < max(abs(c - bearing) for c in wide)
+
+
+@pytest.mark.parametrize("look_ticks", [2, 4, 6, 10, 12])
+def test_after_a_look_the_search_starts_at_the_last_command_and_turns_towards_the_looked_at_bearing(look_ticks):
+    """The stop-and-search after a look sweep: from where the pan was last sent, towards the bearing the look
+    was centred on (where the board should be), whichever side of it the look's swing left the pan, and
+    whatever way the aim drifted before (here: the pan's command rising, as the robot turned left)."""
+    a = following_a()
+    for k in range(50):  # the head turning right: the aim at A drifts up (positive)
+        a.command(k * TICK_S, YAW - 0.01 * k, HERE, [0, 1], [0, 1])
+    yaw = YAW - 0.5
+    centre = wrap_angle(a.aim_yaw(MAP.get(0), HERE) - yaw)
+    last = [a.look(2.0 + k * TICK_S, yaw, HERE, 0.05, 0.01) for k in range(look_ticks)][-1]
+    assert abs(last - centre) > 0.01  # the swing left the pan off the board's bearing
+    first = [a.sweep(k * TICK_S, 1.0) for k in range(3)]
+    assert first[0] == pytest.approx(last)
+    assert np.sign(first[2] - first[0]) == np.sign(centre - last)

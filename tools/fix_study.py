@@ -61,13 +61,10 @@ class Watch:
         d = harness.daemon
         self.pan = d.loc.pan
         self.slow_s = harness.cfg.localization.fix_slow_after_s
-        k = d.loc.intrinsics
+        k = getattr(d.loc, "localizer", d.loc).intrinsics  # the worker holds the localiser (issue 24)
         self.half_fov = math.atan2(k.width / 2.0, k.fx)
-        markers = list(self.pan.marker_map.markers.values())
-        self.markers = markers
-        self.centres = np.array([self.pan.board_centre(m) for m in markers])
-        self.beta = np.array([m.beta_rad for m in markers])
-        self.ids = [m.id for m in markers]
+        self.centres, self.beta = self.pan.boards.centre_xy_m, self.pan.boards.beta_rad
+        self.ids = [int(i) for i in self.pan.boards.ids]
         self.rows: list[tuple] = []  # t, x, y, yaw, est x, est y, est yaw, age, state, reach, in_view, followed_in_view
         self.truth_t: list[float] = []
         self.truth_pose: list[tuple[float, float, float]] = []
@@ -83,7 +80,8 @@ class Watch:
         return (rel <= self.half_fov - 0.12 / np.maximum(rng, 0.1)) & facing & (rng <= self.pan.max_range_m)
 
     def reachable(self, xy, yaw: float) -> bool:
-        return any(self.pan._feasible(m, xy, yaw) for m in self.markers)
+        """A board keepable from the true head pose (PanAim's rule: board_view's, less the switch margin)."""
+        return bool(self.pan.keepable(xy, yaw).any())
 
     def truth_at(self, t: float):
         i = bisect.bisect_left(self.truth_t, t - 1e-9)

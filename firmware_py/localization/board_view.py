@@ -16,11 +16,15 @@ board is (negative: none is keepable), a smooth quantity a policy can learn to k
     geometry = BoardGeometry.of(marker_map)
     view = board_view(geometry, head_xy [N, 2], head_yaw [N], pan_limit_rad, max_range_m, max_obliqueness_rad)
     view.visible [N], view.margin_rad [N], view.keepable [N, M]
+
+PanAim asks once per head pose (N = 1) and applies its slack variants (the current board's hysteresis, the
+hold after a hand-over, the last resort's extra obliqueness) to the same view with `rule_slack`.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,8 +35,8 @@ SAME_FACING_RAD = 0.1
 OUT_OF_RANGE_MARGIN_RAD = -math.pi  # the margin of a board beyond max_range_m: no angle brings it back
 
 
-def _wrap(angle):
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2 * np.pi)
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return np.pi - np.mod(np.pi - angle, 2 * np.pi)
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,10 @@ class BoardGeometry:
         centres = group @ xy / group.sum(axis=1, keepdims=True)
         return cls(np.array([m.id for m in markers]), centres, np.array([m.beta_rad for m in markers], dtype=float))
 
+    def same_board(self, row: int) -> np.ndarray:
+        """[M] bool: the markers on the board of the marker in `row` (the same centre)."""
+        return np.all(np.isclose(self.centre_xy_m, self.centre_xy_m[row]), axis=1)
+
 
 @dataclass(frozen=True)
 class BoardView:
@@ -69,20 +77,41 @@ class BoardView:
         return self.margin_rad >= 0.0
 
 
+class Bearings(NamedTuple):
+    pan_rad: np.ndarray  # [N, M] the pan angle that looks at each board
+    range_m: np.ndarray  # [N, M]
+    obliqueness_rad: np.ndarray  # [N, M] 0 = face on
+
+
+def board_bearings(geometry: BoardGeometry, head_xy_m, head_yaw_rad) -> Bearings:
+    """The boards as seen from N head poses. (Column arithmetic, no [N, M, 2] temporaries: PanAim asks this
+    every tick with N = 1, where the number of numpy calls is the cost.)"""
+    xy = np.asarray(head_xy_m, dtype=float).reshape(-1, 2)
+    yaw = np.asarray(head_yaw_rad, dtype=float).reshape(-1, 1)
+    dx = geometry.centre_xy_m[:, 0] - xy[:, :1]
+    dy = geometry.centre_xy_m[:, 1] - xy[:, 1:]
+    bearing = np.arctan2(dy, dx)
+    return Bearings(_wrap(bearing - yaw), np.hypot(dx, dy), np.abs(_wrap(bearing - geometry.beta_rad)))
+
+
+def rule_slack(pan_rad: np.ndarray, range_m: np.ndarray, obliqueness_rad: np.ndarray, pan_limit_rad: float,
+               max_range_m: float, max_obliqueness_rad: float, switch_margin_rad: float = 0.0,
+               slack_rad: float = 0.0) -> np.ndarray:
+    """The keepable rule: how far inside it each board is (the smaller of the pan's and the obliqueness's
+    angular slack; ≥ 0: keepable; OUT_OF_RANGE_MARGIN_RAD beyond max_range_m). The pan reaches
+    min(limit − switch margin + slack, limit)."""
+    pan_slack = min(pan_limit_rad - switch_margin_rad + slack_rad, pan_limit_rad) - np.abs(pan_rad)
+    oblique_slack = max_obliqueness_rad + slack_rad - obliqueness_rad
+    return np.where(range_m <= max_range_m, np.minimum(pan_slack, oblique_slack), OUT_OF_RANGE_MARGIN_RAD)
+
+
 def board_view(geometry: BoardGeometry, head_xy_m, head_yaw_rad, pan_limit_rad: float, max_range_m: float,
                max_obliqueness_rad: float, switch_margin_rad: float = 0.0, slack_rad: float = 0.0) -> BoardView:
-    """The boards' view from N head poses (head_xy_m [N, 2], head_yaw_rad [N]). The pan reaches
-    min(limit − switch margin + slack, limit): PanAim's rule (a board to hand over to keeps the switch
-    margin to spare; the environments ask with none, what the camera can be turned to at all)."""
-    xy = np.asarray(head_xy_m, dtype=float).reshape(-1, 2)
-    yaw = np.asarray(head_yaw_rad, dtype=float).reshape(-1)
-    delta = geometry.centre_xy_m[None, :, :] - xy[:, None, :]  # [N, M, 2]
-    bearing = np.arctan2(delta[..., 1], delta[..., 0])
-    rng = np.hypot(delta[..., 0], delta[..., 1])
-    pan = _wrap(bearing - yaw[:, None])
-    oblique = np.abs(_wrap(bearing - geometry.beta_rad[None, :]))
-    pan_slack = min(pan_limit_rad - switch_margin_rad + slack_rad, pan_limit_rad) - np.abs(pan)
-    oblique_slack = max_obliqueness_rad + slack_rad - oblique
-    slack = np.where(rng <= max_range_m, np.minimum(pan_slack, oblique_slack), OUT_OF_RANGE_MARGIN_RAD)
-    margin = slack.max(axis=1) if slack.shape[1] else np.full(len(xy), OUT_OF_RANGE_MARGIN_RAD)
+    """The boards' view from N head poses (head_xy_m [N, 2], head_yaw_rad [N]) under `rule_slack` (PanAim's
+    rule: a board to hand over to keeps the switch margin to spare; the environments ask with none, what the
+    camera can be turned to at all)."""
+    pan, rng, oblique = board_bearings(geometry, head_xy_m, head_yaw_rad)
+    slack = rule_slack(pan, rng, oblique, pan_limit_rad, max_range_m, max_obliqueness_rad, switch_margin_rad,
+                       slack_rad)
+    margin = slack.max(axis=1) if slack.shape[1] else np.full(len(pan), OUT_OF_RANGE_MARGIN_RAD)
     return BoardView(pan, rng, oblique, slack >= 0.0, margin)

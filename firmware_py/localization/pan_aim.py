@@ -27,6 +27,7 @@ import numpy as np
 
 from firmware_py.angles import wrap_angle
 
+from .board_view import Bearings, BoardGeometry, board_bearings, rule_slack
 from .geometry import PAN_LIMIT_RAD
 from .marker_map import Marker, MarkerMap
 
@@ -93,7 +94,11 @@ class PanAim:
         self._aimed: tuple[float, float] | None = None  # (t_s, angle) of the last aim command
         self._hold_until_s = -math.inf  # a board just handed over to is kept until then (see _handover)
         self._sweep_from: tuple[float, int] | None = None  # (start, direction) of the sweep in progress
-        self._centres: dict[int, np.ndarray] = {}
+        # the boards' geometry and rule: board_view's (one rule for "keepable", shared with the training envs)
+        self.boards = BoardGeometry.of(marker_map)
+        self._row = {int(i): k for k, i in enumerate(self.boards.ids)}
+        self._view_at: tuple[tuple[float, float, float], Bearings] | None = None  # the last head pose's view
+        self._keep_at: dict[tuple[float, float], np.ndarray] = {}  # its keepable masks by (slack, oblique)
 
     @property
     def reach_rad(self) -> float:
@@ -141,7 +146,7 @@ class PanAim:
             return self.centre()
         if self.aim == "marker" and head_xy_m is not None:
             self.followed_id = self._handover(t_s, head_xy_m, head_yaw_rad, set(used_ids))
-            target = wrap_angle(self.aim_yaw(self.marker_map.get(self.followed_id), head_xy_m) - head_yaw_rad)
+            target = self._pan_to(self.followed_id, np.asarray(head_xy_m, dtype=float), head_yaw_rad)
         else:
             target = wrap_angle(self.marker_map.get(self.followed_id).beta_rad - head_yaw_rad)
         lim = self.limit_rad
@@ -164,14 +169,14 @@ class PanAim:
         t0, ids = self._look
         if not ids:
             return self._sent(self.last_cmd_rad or 0.0)
-        spans = [self._look_span(self.marker_map.get(i), here, sigma_xy_m, sigma_yaw_rad) for i in ids]
+        spans = [self._look_span(i, here, head_yaw_rad, sigma_xy_m, sigma_yaw_rad) for i in ids]
         legs = [4.0 * a / self.look_sweep_rad_s for a in spans]  # centre → +a → −a → centre
         e = (t_s - t0) % sum(legs)
         k = 0
         while e >= legs[k]:
             e, k = e - legs[k], k + 1
         offset = search_pan_angle(e, 0.0, 1, self.look_sweep_rad_s, spans[k])
-        centre = wrap_angle(self.aim_yaw(self.marker_map.get(ids[k]), here) - head_yaw_rad)
+        centre = self._pan_to(ids[k], here, head_yaw_rad)
         self._look_centre_rad = float(centre)
         target = centre + offset
         self._sweep_from = None
@@ -180,15 +185,15 @@ class PanAim:
     def _look_boards(self, t_s: float, here: np.ndarray, head_yaw_rad: float) -> list[int]:
         """The followed board and the best other candidate (a different board), from the prediction now."""
         ids = [] if self.followed_id is None else [self.followed_id]
-        followed = None if self.followed_id is None else self.marker_map.get(self.followed_id)
-        others = [m for m in self._candidates(t_s, here, head_yaw_rad)
-                  if followed is None or not np.allclose(self.board_centre(m), self.board_centre(followed))]
+        followed = set() if self.followed_id is None else {m.id for m in self._same_board(self.followed_id)}
+        others = [m for m in self._candidates(t_s, here, head_yaw_rad) if m.id not in followed]
         if others:
             ids.append(min(others, key=self._rank(t_s, here, head_yaw_rad, set())).id)
         return ids
 
-    def _look_span(self, marker: Marker, here: np.ndarray, sigma_xy_m: float, sigma_yaw_rad: float) -> float:
-        dist = max(float(np.hypot(*(self.board_centre(marker) - here))), 0.3)
+    def _look_span(self, marker_id: int, here: np.ndarray, head_yaw_rad: float, sigma_xy_m: float,
+                   sigma_yaw_rad: float) -> float:
+        dist = max(float(self._view(here, head_yaw_rad).range_m[0, self._row[marker_id]]), 0.3)
         sigma = math.atan2(sigma_xy_m, dist) + sigma_yaw_rad
         return float(np.clip(LOOK_SIGMAS * sigma, LOOK_MIN_RAD, LOOK_MAX_RAD))
 
@@ -224,10 +229,7 @@ class PanAim:
     # -------------------------------------------------------------------------------------- the hand-over
     def _feasible(self, m: Marker, here: np.ndarray, head_yaw_rad: float, slack_rad: float = 0.0,
                   oblique_rad: float = 0.0) -> bool:
-        pan = wrap_angle(self.aim_yaw(m, here) - head_yaw_rad)
-        return (float(np.hypot(*(self.board_centre(m) - here))) <= self.max_range_m
-                and abs(pan) <= min(self.reach_rad + slack_rad, self.limit_rad)
-                and self.obliqueness(m, here) <= self.max_obliqueness_rad + slack_rad + oblique_rad)
+        return bool(self.keepable(here, head_yaw_rad, slack_rad, oblique_rad)[self._row[m.id]])
 
     def _handover(self, t_s: float, head_xy_m: Sequence[float], head_yaw_rad: float, seen: set[int]) -> int:
         """The board the pan should look at: the current one while it is seen within max_obliqueness of
@@ -241,7 +243,7 @@ class PanAim:
             return current.id
         failing = current is not None and self._failing(t_s, current.id)
         if failing:  # given up on: not taken again at once
-            self._refuse(t_s, current)
+            self._refuse(t_s, current.id)
         options = self._candidates(t_s, here, head_yaw_rad, seen)
         if not options and current is not None and not failing and self._feasible(
                 current, here, head_yaw_rad, _CURRENT_SLACK_RAD, LAST_RESORT_OBLIQUENESS_RAD):
@@ -278,9 +280,9 @@ class PanAim:
                 or t_s - self._last_fix_s <= self.board_drop_after_s)
         return since_fix > self.board_drop_after_s and busy
 
-    def _refuse(self, t_s: float, current: Marker) -> None:
-        unseen = self._seen_s.get(current.id, -math.inf) <= self._handed_at(current.id)
-        for m in self._same_board(current):  # its other tags are as hidden as it is
+    def _refuse(self, t_s: float, current_id: int) -> None:
+        unseen = self._seen_s.get(current_id, -math.inf) <= self._handed_at(current_id)
+        for m in self._same_board(current_id):  # its other tags are as hidden as it is
             self._refused[m.id] = (t_s + REFUSE_S, unseen)
 
     def _handed_at(self, marker_id: int) -> float:
@@ -292,41 +294,59 @@ class PanAim:
         """The boards the pan may turn to: feasible (one in an image in the last RECENT_SEEN_S: with the
         current board's slack; `oblique_rad` more off its normal as a last resort), not the current one, not
         given up on."""
-        def allowed(m: Marker) -> bool:
-            refused = t_s < self._refused.get(m.id, (-math.inf, False))[0]
-            recent = m.id in seen or t_s - self._seen_s.get(m.id, -math.inf) <= RECENT_SEEN_S
-            slack = _CURRENT_SLACK_RAD if recent else 0.0
-            return (m.id != self.followed_id and not refused
-                    and self._feasible(m, here, head_yaw_rad, slack, oblique_rad))
-        return [m for m in self.marker_map.markers.values() if allowed(m)]
+        recent = np.array([i in seen or t_s - self._seen_s.get(i, -math.inf) <= RECENT_SEEN_S for i in self._row])
+        feasible = np.where(recent, self.keepable(here, head_yaw_rad, _CURRENT_SLACK_RAD, oblique_rad),
+                            self.keepable(here, head_yaw_rad, 0.0, oblique_rad))
+        return [self.marker_map.get(i) for i, ok in zip(self._row, feasible) if ok and i != self.followed_id
+                and not t_s < self._refused.get(i, (-math.inf, False))[0]]
 
-    def _same_board(self, marker: Marker) -> list[Marker]:
-        c = self.board_centre(marker)
-        return [m for m in self.marker_map.markers.values() if np.allclose(self.board_centre(m), c)]
+    def _same_board(self, marker_id: int) -> list[Marker]:
+        return [self.marker_map.get(int(i)) for i in self.boards.ids[self.boards.same_board(self._row[marker_id])]]
 
     def _rank(self, t_s: float, here: np.ndarray, head_yaw_rad: float, seen: Collection[int]):
         """A board already in the image first, then one seen in the last RECENT_SEEN_S (the board just left:
         "back to the last board seen"), then the shortest swing of the pan (the view goes empty while it turns:
         6 rad/s at best), then the most face-on, then the nearest."""
         now = self.last_cmd_rad or 0.0
+        view = self._view(here, head_yaw_rad)
 
         def key(m: Marker):
-            swing = abs(wrap_angle(self.aim_yaw(m, here) - head_yaw_rad) - now)
+            k = self._row[m.id]
+            swing = abs(float(view.pan_rad[0, k]) - now)
             recent = t_s - self._seen_s.get(m.id, -math.inf) <= RECENT_SEEN_S
-            return (m.id not in seen, not recent, round(swing / 0.35), round(self.obliqueness(m, here) / 0.17),
-                    float(np.hypot(*(self.board_centre(m) - here))), m.id)
+            return (m.id not in seen, not recent, round(swing / 0.35), round(float(view.obliqueness_rad[0, k]) / 0.17),
+                    float(view.range_m[0, k]), m.id)
         return key
 
     # -------------------------------------------------------------------------------------- the geometry
+    def _view(self, here: np.ndarray, head_yaw_rad: float) -> Bearings:
+        """board_view's bearings from this head pose ([1, M]), computed once per pose (a command call asks
+        for them several times)."""
+        key = (float(here[0]), float(here[1]), float(head_yaw_rad))
+        if self._view_at is None or self._view_at[0] != key:
+            self._view_at = (key, board_bearings(self.boards, here, head_yaw_rad))
+            self._keep_at = {}
+        return self._view_at[1]
+
+    def keepable(self, head_xy_m: Sequence[float], head_yaw_rad: float, slack_rad: float = 0.0,
+                 oblique_rad: float = 0.0) -> np.ndarray:
+        """[M] bool, in `self.boards.ids` order: board_view's rule from this head pose, its angle rules widened
+        by `slack_rad` and its obliqueness by `oblique_rad` more (the last resort)."""
+        view = self._view(np.asarray(head_xy_m, dtype=float), head_yaw_rad)
+        if (slack_rad, oblique_rad) not in self._keep_at:
+            self._keep_at[(slack_rad, oblique_rad)] = rule_slack(
+                view.pan_rad[0], view.range_m[0], view.obliqueness_rad[0], self.limit_rad, self.max_range_m,
+                self.max_obliqueness_rad + oblique_rad, self.switch_margin_rad, slack_rad) >= 0.0
+        return self._keep_at[(slack_rad, oblique_rad)]
+
+    def _pan_to(self, marker_id: int, here: np.ndarray, head_yaw_rad: float) -> float:
+        """The pan angle that looks at this marker's board from the head pose."""
+        return float(self._view(here, head_yaw_rad).pan_rad[0, self._row[marker_id]])
+
     def board_centre(self, marker: Marker) -> np.ndarray:
-        """Centre of the board a tag sits on: the mean of the mapped tags within 0.6 m facing the same way
-        (a board with two tags is looked at between them, so both stay in view)."""
-        if marker.id not in self._centres:
-            near = [m.position_m[:2] for m in self.marker_map.markers.values()
-                    if np.hypot(*(m.position_m[:2] - marker.position_m[:2])) <= 0.6
-                    and abs(wrap_angle(m.facing_yaw_rad - marker.facing_yaw_rad)) < 0.1]
-            self._centres[marker.id] = np.mean(near, axis=0)
-        return self._centres[marker.id]
+        """Centre of the board a tag sits on (board_view's BoardGeometry: the mean of the mapped tags within
+        0.6 m facing the same way; a board with two tags is looked at between them, so both stay in view)."""
+        return self.boards.centre_xy_m[self._row[marker.id]]
 
     def aim_yaw(self, marker: Marker, from_xy: Sequence[float]) -> float:
         c = self.board_centre(marker)
