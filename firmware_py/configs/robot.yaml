@@ -48,6 +48,7 @@ localization:
     board_drop_after_s: 0.4      # aim marker: a board whose detections give no accepted fix this long is dropped
     handover_appear_s: 0.6       # aim marker: a board handed over to must appear in the image within this
     look_sweep_rad_s: 2.0        # a stale fix: the pan looks around where the boards should be, at this rate
+    fix_gate_chi2: 16.3          # a fix further from the prediction (χ² over x, y, yaw) is held back until a second frame agrees
 
 pan:
   limit_rad: 2.4435              # ±140°
