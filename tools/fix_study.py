@@ -18,6 +18,10 @@ Figures of each run (the harness's truth; a "fix" is a pose the daemon accepted)
 - freeze runs: for each blackout, how long the followed board stayed in the true camera's view, and how long
   any board did.
 Not run by the tests (minutes per run); its figures are in docs/localization.md.
+
+    .venv/bin/python tools/fix_study.py table A.json B.json --plot docs/img/fix_study_predict.png
+
+prints the doc's table rows of the given outputs (one row per run) and plots the prediction error by age.
 """
 from __future__ import annotations
 
@@ -251,9 +255,68 @@ def hard_cases():
     return [c for c in make_suite(load_config(DEFAULT_CONFIG)) if c.group == "hard"]
 
 
+def _runs(name: str) -> list[dict]:
+    with open(name) as fh:
+        return json.load(fh)
+
+
+def _f(v, scale: float = 1.0, digits: int = 1) -> str:
+    return "—" if v is None else f"{v * scale:.{digits}f}"
+
+
+def table_rows(files: list[str]) -> list[str]:
+    """One markdown row per run of the given outputs: fix fraction, stops, fixes off, prediction error by age."""
+    head = ("| run | gyro | fix fresh | stops (in reach) / 100 m | fixes > 10 cm / all | "
+            + " | ".join(f"pos p50 / yaw p50 at {a:g} s" for a in AGES_S) + " |")
+    out = [head, "|" + "---|" * (5 + len(AGES_S))]
+    for name in files:
+        for r in _runs(name):
+            pe = r["predict_err"]
+            ages = " | ".join(f"{_f(pe[f'{a:g}s']['pos_p50_m'], 100)} cm / {_f(pe[f'{a:g}s']['yaw_p50_rad'], 180 / math.pi, 2)}°"
+                              for a in AGES_S)
+            out.append(f"| {os.path.basename(name)} {r['path']} | {'on' if r['gyro'] else 'off'} | "
+                       f"{_f(r['fix_fresh_frac'], 100)} % | {r['stops']} ({r['stops_with_board_in_reach']}) / "
+                       f"{_f(r['stops_per_100m'], 1, 2)} | {r['fixes_off_10cm']} / {r['fixes']} | {ages} |")
+    return out
+
+
+def plot_predict(files: list[str], png: str) -> None:
+    import matplotlib  # noqa: PLC0415 - only for the plot
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, (ax_pos, ax_yaw) = plt.subplots(1, 2, figsize=(9, 3.5))
+    for name in files:
+        for r in _runs(name):
+            pe = r["predict_err"]
+            ok = [a for a in AGES_S if pe[f"{a:g}s"]["n"]]
+            label = f"{os.path.splitext(os.path.basename(name))[0]}"
+            ax_pos.plot(ok, [100 * pe[f"{a:g}s"]["pos_p50_m"] for a in ok], "o-", label=label)
+            ax_yaw.plot(ok, [math.degrees(pe[f"{a:g}s"]["yaw_p50_rad"]) for a in ok], "o-", label=label)
+    ax_pos.set(xlabel="time since the last fix (s)", ylabel="head position error, median (cm)")
+    ax_yaw.set(xlabel="time since the last fix (s)", ylabel="head yaw error, median (°)")
+    ax_pos.axhline(5.0, color="grey", lw=0.8, ls="--")
+    ax_pos.legend(fontsize=7)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(png)), exist_ok=True)
+    fig.savefig(png, dpi=110)
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["table"]:
+        t = argparse.ArgumentParser(prog="fix_study.py table", description="the doc's table of study outputs")
+        t.add_argument("files", nargs="+")
+        t.add_argument("--plot", help="PNG of the prediction error by age")
+        targs = t.parse_args(argv[1:])
+        print("\n".join(table_rows(targs.files)))
+        if targs.plot:
+            plot_predict(targs.files, targs.plot)
+        return 0
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("runset", choices=["circle8", "sim", "soak", "hard", "gaps", "freeze"])
+    p.add_argument("runset", choices=["circle8", "sim", "soak", "hard", "gaps", "freeze", "table"],
+                   help="a run set, or `table FILE...` (see the module docstring)")
     p.add_argument("--controller", choices=["los", "policy"], default="los")
     p.add_argument("--perturb", default="", help="sim_harness run --perturb")
     p.add_argument("--gyro-hz", type=int, choices=[0, 200, 400], help="devices.camera.gyro_hz")
