@@ -219,7 +219,9 @@ def base_config(args, **overrides):
 def yaml_value(text: str):
     import yaml  # noqa: PLC0415 - only for --set
 
-    return yaml.safe_load(text)
+    value = yaml.safe_load(text)
+    # YAML 1.1 reads off/on/yes/no as booleans: `localization.gyro_filter=off` means the word
+    return text if isinstance(value, bool) and text.strip().lower() not in ("true", "false") else value
 
 
 def blackout_spec(kind: str, t0: float, every_s: float, length_s: float, n: int) -> tuple[str, list]:
@@ -236,7 +238,8 @@ def run_set(args) -> list[dict]:
         return [run_one(base_config(args, **CIRCLE, duration=600, target_distance=1e5), realtime=True)]
     if args.runset == "hard":
         return [run_one(base_config(args, path=c.path, start=list(c.start), duration=80.0,
-                                    target_distance=c.target_distance_m)) for c in hard_cases()]
+                                    target_distance=c.target_distance_m))
+                for i, c in enumerate(hard_cases()) if not args.cases or i in args.cases]
     if args.runset == "gaps":  # every marker hidden for 2 s every 12 s; the stop rule moved past 2 s to see 2 s
         spec, _ = blackout_spec("marker_occlusion", 12.0, 12.0, 2.05, 9)
         cfg = base_config(args, **CIRCLE, duration=120.0, target_distance=1e5, faults=spec)
@@ -264,6 +267,12 @@ def _f(v, scale: float = 1.0, digits: int = 1) -> str:
     return "—" if v is None else f"{v * scale:.{digits}f}"
 
 
+def _age_cell(err: dict) -> str:
+    if not err["n"]:
+        return "—"
+    return f"{_f(err['pos_p50_m'], 100)} cm / {_f(err['yaw_p50_rad'], 180 / math.pi, 2)}° (n {err['n']})"
+
+
 def table_rows(files: list[str]) -> list[str]:
     """One markdown row per run of the given outputs: fix fraction, stops, fixes off, prediction error by age."""
     head = ("| run | gyro | fix fresh | stops (in reach) / 100 m | fixes > 10 cm / all | "
@@ -272,11 +281,11 @@ def table_rows(files: list[str]) -> list[str]:
     for name in files:
         for r in _runs(name):
             pe = r["predict_err"]
-            ages = " | ".join(f"{_f(pe[f'{a:g}s']['pos_p50_m'], 100)} cm / {_f(pe[f'{a:g}s']['yaw_p50_rad'], 180 / math.pi, 2)}°"
-                              for a in AGES_S)
+            ages = " | ".join(_age_cell(pe[f"{a:g}s"]) for a in AGES_S)
             out.append(f"| {os.path.basename(name)} {r['path']} | {'on' if r['gyro'] else 'off'} | "
                        f"{_f(r['fix_fresh_frac'], 100)} % | {r['stops']} ({r['stops_with_board_in_reach']}) / "
-                       f"{_f(r['stops_per_100m'], 1, 2)} | {r['fixes_off_10cm']} / {r['fixes']} | {ages} |")
+                       f"{_f(r['stops_per_100m'], 1, 2)} | {r['fixes_off_10cm']} / {r['fixes']} "
+                       f"(max {_f(r['fix_err_max_m'], 100)} cm) | {ages} |")
     return out
 
 
@@ -320,6 +329,8 @@ def main(argv=None) -> int:
     p.add_argument("--controller", choices=["los", "policy"], default="los")
     p.add_argument("--perturb", default="", help="sim_harness run --perturb")
     p.add_argument("--gyro-hz", type=int, choices=[0, 200, 400], help="devices.camera.gyro_hz")
+    p.add_argument("--cases", type=lambda v: [int(i) for i in v.split(",")], default=[],
+                   help="hard: only these of the suite's hard starts (indices, e.g. 2,5,8)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a config change")
     p.add_argument("--out", help="JSON file (default: stdout)")
     args = p.parse_args(argv)
