@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .marker_map import MarkerMap
 
@@ -83,7 +84,7 @@ class Bearings(NamedTuple):
     obliqueness_rad: np.ndarray  # [N, M] 0 = face on
 
 
-def board_bearings(geometry: BoardGeometry, head_xy_m, head_yaw_rad) -> Bearings:
+def board_bearings(geometry: BoardGeometry, head_xy_m: ArrayLike, head_yaw_rad: ArrayLike) -> Bearings:
     """The boards as seen from N head poses. (Column arithmetic, no [N, M, 2] temporaries: PanAim asks this
     every tick with N = 1, where the number of numpy calls is the cost.)"""
     xy = np.asarray(head_xy_m, dtype=float).reshape(-1, 2)
@@ -105,7 +106,7 @@ def rule_slack(pan_rad: np.ndarray, range_m: np.ndarray, obliqueness_rad: np.nda
     return np.where(range_m <= max_range_m, np.minimum(pan_slack, oblique_slack), OUT_OF_RANGE_MARGIN_RAD)
 
 
-def board_view(geometry: BoardGeometry, head_xy_m, head_yaw_rad, pan_limit_rad: float, max_range_m: float,
+def board_view(geometry: BoardGeometry, head_xy_m: ArrayLike, head_yaw_rad: ArrayLike, pan_limit_rad: float, max_range_m: float,
                max_obliqueness_rad: float, switch_margin_rad: float = 0.0, slack_rad: float = 0.0) -> BoardView:
     """The boards' view from N head poses (head_xy_m [N, 2], head_yaw_rad [N]) under `rule_slack` (PanAim's
     rule: a board to hand over to keeps the switch margin to spare; the environments ask with none, what the
