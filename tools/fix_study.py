@@ -18,6 +18,10 @@ Figures of each run (the harness's truth; a "fix" is a pose the daemon accepted)
 - freeze runs: for each blackout, how long the followed board stayed in the true camera's view, and how long
   any board did.
 Not run by the tests (minutes per run); its figures are in docs/localization.md.
+
+    .venv/bin/python tools/fix_study.py table A.json B.json --plot docs/img/fix_study_predict.png
+
+prints the doc's table rows of the given outputs (one row per run) and plots the prediction error by age.
 """
 from __future__ import annotations
 
@@ -61,13 +65,10 @@ class Watch:
         d = harness.daemon
         self.pan = d.loc.pan
         self.slow_s = harness.cfg.localization.fix_slow_after_s
-        k = d.loc.intrinsics
+        k = getattr(d.loc, "localizer", d.loc).intrinsics  # the worker holds the localiser (issue 24)
         self.half_fov = math.atan2(k.width / 2.0, k.fx)
-        markers = list(self.pan.marker_map.markers.values())
-        self.markers = markers
-        self.centres = np.array([self.pan.board_centre(m) for m in markers])
-        self.beta = np.array([m.beta_rad for m in markers])
-        self.ids = [m.id for m in markers]
+        self.centres, self.beta = self.pan.boards.centre_xy_m, self.pan.boards.beta_rad
+        self.ids = [int(i) for i in self.pan.boards.ids]
         self.rows: list[tuple] = []  # t, x, y, yaw, est x, est y, est yaw, age, state, reach, in_view, followed_in_view
         self.truth_t: list[float] = []
         self.truth_pose: list[tuple[float, float, float]] = []
@@ -83,7 +84,8 @@ class Watch:
         return (rel <= self.half_fov - 0.12 / np.maximum(rng, 0.1)) & facing & (rng <= self.pan.max_range_m)
 
     def reachable(self, xy, yaw: float) -> bool:
-        return any(self.pan._feasible(m, xy, yaw) for m in self.markers)
+        """A board keepable from the true head pose (PanAim's rule: board_view's, less the switch margin)."""
+        return bool(self.pan.keepable(xy, yaw).any())
 
     def truth_at(self, t: float):
         i = bisect.bisect_left(self.truth_t, t - 1e-9)
@@ -217,7 +219,9 @@ def base_config(args, **overrides):
 def yaml_value(text: str):
     import yaml  # noqa: PLC0415 - only for --set
 
-    return yaml.safe_load(text)
+    value = yaml.safe_load(text)
+    # YAML 1.1 reads off/on/yes/no as booleans: `localization.gyro_filter=off` means the word
+    return text if isinstance(value, bool) and text.strip().lower() not in ("true", "false") else value
 
 
 def blackout_spec(kind: str, t0: float, every_s: float, length_s: float, n: int) -> tuple[str, list]:
@@ -234,7 +238,8 @@ def run_set(args) -> list[dict]:
         return [run_one(base_config(args, **CIRCLE, duration=600, target_distance=1e5), realtime=True)]
     if args.runset == "hard":
         return [run_one(base_config(args, path=c.path, start=list(c.start), duration=80.0,
-                                    target_distance=c.target_distance_m)) for c in hard_cases()]
+                                    target_distance=c.target_distance_m))
+                for i, c in enumerate(hard_cases()) if not args.cases or i in args.cases]
     if args.runset == "gaps":  # every marker hidden for 2 s every 12 s; the stop rule moved past 2 s to see 2 s
         spec, _ = blackout_spec("marker_occlusion", 12.0, 12.0, 2.05, 9)
         cfg = base_config(args, **CIRCLE, duration=120.0, target_distance=1e5, faults=spec)
@@ -253,12 +258,79 @@ def hard_cases():
     return [c for c in make_suite(load_config(DEFAULT_CONFIG)) if c.group == "hard"]
 
 
+def _runs(name: str) -> list[dict]:
+    with open(name) as fh:
+        return json.load(fh)
+
+
+def _f(v, scale: float = 1.0, digits: int = 1) -> str:
+    return "—" if v is None else f"{v * scale:.{digits}f}"
+
+
+def _age_cell(err: dict) -> str:
+    if not err["n"]:
+        return "—"
+    return f"{_f(err['pos_p50_m'], 100)} cm / {_f(err['yaw_p50_rad'], 180 / math.pi, 2)}° (n {err['n']})"
+
+
+def table_rows(files: list[str]) -> list[str]:
+    """One markdown row per run of the given outputs: fix fraction, stops, fixes off, prediction error by age."""
+    head = ("| run | gyro | fix fresh | stops (in reach) / 100 m | fixes > 10 cm / all | "
+            + " | ".join(f"pos p50 / yaw p50 at {a:g} s" for a in AGES_S) + " |")
+    out = [head, "|" + "---|" * (5 + len(AGES_S))]
+    for name in files:
+        for r in _runs(name):
+            pe = r["predict_err"]
+            ages = " | ".join(_age_cell(pe[f"{a:g}s"]) for a in AGES_S)
+            out.append(f"| {os.path.basename(name)} {r['path']} | {'on' if r['gyro'] else 'off'} | "
+                       f"{_f(r['fix_fresh_frac'], 100)} % | {r['stops']} ({r['stops_with_board_in_reach']}) / "
+                       f"{_f(r['stops_per_100m'], 1, 2)} | {r['fixes_off_10cm']} / {r['fixes']} "
+                       f"(max {_f(r['fix_err_max_m'], 100)} cm) | {ages} |")
+    return out
+
+
+def plot_predict(files: list[str], png: str) -> None:
+    import matplotlib  # noqa: PLC0415 - only for the plot
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, (ax_pos, ax_yaw) = plt.subplots(1, 2, figsize=(9, 3.5))
+    for name in files:
+        for r in _runs(name):
+            pe = r["predict_err"]
+            ok = [a for a in AGES_S if pe[f"{a:g}s"]["n"]]
+            label = f"{os.path.splitext(os.path.basename(name))[0]}"
+            ax_pos.plot(ok, [100 * pe[f"{a:g}s"]["pos_p50_m"] for a in ok], "o-", label=label)
+            ax_yaw.plot(ok, [math.degrees(pe[f"{a:g}s"]["yaw_p50_rad"]) for a in ok], "o-", label=label)
+    ax_pos.set(xlabel="time since the last fix (s)", ylabel="head position error, median (cm)")
+    ax_yaw.set(xlabel="time since the last fix (s)", ylabel="head yaw error, median (°)")
+    ax_pos.axhline(5.0, color="grey", lw=0.8, ls="--")
+    ax_pos.legend(fontsize=7)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(png)), exist_ok=True)
+    fig.savefig(png, dpi=110)
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["table"]:
+        t = argparse.ArgumentParser(prog="fix_study.py table", description="the doc's table of study outputs")
+        t.add_argument("files", nargs="+")
+        t.add_argument("--plot", help="PNG of the prediction error by age")
+        targs = t.parse_args(argv[1:])
+        print("\n".join(table_rows(targs.files)))
+        if targs.plot:
+            plot_predict(targs.files, targs.plot)
+        return 0
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("runset", choices=["circle8", "sim", "soak", "hard", "gaps", "freeze"])
+    p.add_argument("runset", choices=["circle8", "sim", "soak", "hard", "gaps", "freeze", "table"],
+                   help="a run set, or `table FILE...` (see the module docstring)")
     p.add_argument("--controller", choices=["los", "policy"], default="los")
     p.add_argument("--perturb", default="", help="sim_harness run --perturb")
     p.add_argument("--gyro-hz", type=int, choices=[0, 200, 400], help="devices.camera.gyro_hz")
+    p.add_argument("--cases", type=lambda v: [int(i) for i in v.split(",")], default=[],
+                   help="hard: only these of the suite's hard starts (indices, e.g. 2,5,8)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a config change")
     p.add_argument("--out", help="JSON file (default: stdout)")
     args = p.parse_args(argv)
