@@ -55,14 +55,28 @@ def los_name(lookahead_m: float, kp: float) -> str:
     return f"los_d{lookahead_m:g}_kp{kp:g}"
 
 
+def _shipped_file(item: str, label: str, onnx: str) -> dict[str, tuple[str, int, str]]:
+    """`LABEL=FILE.onnx`: one exported policy (a shipped one whose run directories are gone), its seed and
+    method from the card beside it."""
+    card = read_json(os.path.splitext(onnx)[0] + ".json", "the model card policies.export writes beside the ONNX")
+    if card.get("method") != label.split("+")[0] or not isinstance(card.get("training", {}).get("seed"), int):
+        raise InputError(f"--learned {item!r}: expected a model card of method {label.split('+')[0]} with "
+                         f"training.seed, got method {card.get('method')!r}")
+    return {f"{label}#s{card['training']['seed']}": (label, card["training"]["seed"], onnx)}
+
+
 def learned_controllers(items: list[str]) -> dict[str, tuple[str, int, str]]:
     """{controller name: (label, seed, onnx)} from `LABEL=DIR[@FILE]` items: DIR's runs of the method LABEL
-    names (LABEL is METHOD or METHOD+TAG, e.g. residual_los+selected), each run's FILE (default policy.onnx)."""
+    names (LABEL is METHOD or METHOD+TAG, e.g. residual_los+selected), each run's FILE (default policy.onnx);
+    or `LABEL=FILE.onnx`, one exported policy with its card (e.g. the shipped policies/hierarchical.onnx)."""
     out = {}
     for item in items:
         label, sep, where = item.partition("=")
         directory, _, file_name = where.partition("@")
         method = label.split("+")[0]
+        if sep and directory.endswith(".onnx") and os.path.isfile(directory):
+            out |= _shipped_file(item, label, directory)
+            continue
         if not sep or not os.path.isdir(directory):
             raise InputError(f"--learned {item!r}: expected LABEL=DIR[@FILE] with DIR a sweep or a folder of runs")
         runs = [r for r in find_runs(directory)
@@ -332,7 +346,8 @@ def main(argv=None) -> dict:
     p = OneLineParser(prog="python -m policies.pareto", description=__doc__.split("\n")[0])
     p.add_argument("--learned", action="append", default=[], metavar="LABEL=DIR[@FILE]",
                    help="a learned method's seeds: its runs with FILE (default policy.onnx) in a sweep or a folder of "
-                        "run directories; LABEL is the method or METHOD+TAG (repeatable)")
+                        "run directories, or one FILE.onnx with its card; LABEL is the method or METHOD+TAG "
+                        "(repeatable)")
     p.add_argument("--suites", default="full,heldout",
                    help="comma-separated: full (selected on), heldout (never selected on); short, tiny (tests)")
     p.add_argument("--no-grid", action="store_true", help="only the config's LOS, not docs/baselines.md's grid")

@@ -62,3 +62,14 @@ def test_the_tool_runs_end_to_end(tmp_path):
     again = pareto.main(["--suites", "tiny", "--no-grid", "--workers", "1", "--out", str(out), "--reuse",
                          "--learned", f"residual_los={tmp_path}"])
     assert again["meta"]["runs"] == result["meta"]["runs"] and again["targets"] == result["targets"]
+
+
+def test_a_shipped_file_is_one_seed_of_its_cards_method(tmp_path):
+    """`LABEL=FILE.onnx`: a shipped policy whose run directories are gone is one seed, read from its card; a
+    card of another method is refused in one line naming the item."""
+    onnx = tmp_path / "hierarchical.onnx"
+    onnx.write_bytes(b"")
+    (tmp_path / "hierarchical.json").write_text(json.dumps({"method": "hierarchical", "training": {"seed": 2}}))
+    assert pareto.learned_controllers([f"hierarchical={onnx}"]) == {"hierarchical#s2": ("hierarchical", 2, str(onnx))}
+    with pytest.raises(pareto.InputError, match="end_to_end=.*expected a model card of method end_to_end"):
+        pareto.learned_controllers([f"end_to_end={onnx}"])
