@@ -71,5 +71,5 @@ def test_a_shipped_file_is_one_seed_of_its_cards_method(tmp_path):
     onnx.write_bytes(b"")
     (tmp_path / "hierarchical.json").write_text(json.dumps({"method": "hierarchical", "training": {"seed": 2}}))
     assert pareto.learned_controllers([f"hierarchical={onnx}"]) == {"hierarchical#s2": ("hierarchical", 2, str(onnx))}
-    with pytest.raises(pareto.InputError, match="end_to_end=.*expected a model card of method end_to_end"):
+    with pytest.raises(pareto.InputError, match=r"end_to_end=.*expected a model card of method end_to_end"):
         pareto.learned_controllers([f"end_to_end={onnx}"])
