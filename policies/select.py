@@ -77,11 +77,13 @@ def _earlier(run_dir: str, baseline: dict) -> dict[int, dict]:
     return {f["step"]: f for f in old.get("checkpoints", [])} if same else {}
 
 
-def select_run(run: dict, cases, cfg, baseline: dict, rows_baseline: list[dict]) -> dict:
-    """Every checkpoint of one run on the suite; the chosen one copied to selected.onnx."""
+def select_run(run: dict, cases, cfg, baseline: dict, rows_baseline: list[dict], newest_first: bool = False) -> dict:
+    """Every checkpoint of one run on the suite (newest_first: from the newest back, up to the first that meets
+    all five, which is the same choice); the chosen one copied to selected.onnx."""
     work = os.path.join(run["dir"], "checkpoints")
     figures, earlier = [], _earlier(run["dir"], baseline)
-    for step, stem in checkpoint_steps(run["dir"]):
+    steps = checkpoint_steps(run["dir"])
+    for step, stem in reversed(steps) if newest_first else steps:
         if step in earlier:  # evaluated by an earlier selection against the same baseline
             figures.append(earlier[step])
             continue
@@ -96,13 +98,15 @@ def select_run(run: dict, cases, cfg, baseline: dict, rows_baseline: list[dict])
         figures.append({"step": step, "onnx": onnx, "summary": summary, "targets": targets,
                         "met": sum(t["met"] for t in targets)})
         print(f"{name}: {figures[-1]['met']}/5 targets met", file=sys.stderr, flush=True)
+        if newest_first and figures[-1]["met"] == len(targets):
+            break
     if not figures:
         raise InputError(f"{work}: no checkpoints (step_<N>.zip with its _vecnormalize.pkl)")
     best = max(figures, key=lambda f: rank(f["targets"], f["summary"], f["step"]))
     shutil.copyfile(best["onnx"], os.path.join(run["dir"], "selected.onnx"))
     shutil.copyfile(os.path.splitext(best["onnx"])[0] + ".json", os.path.join(run["dir"], "selected.json"))
-    report = {"run_dir": run["dir"], "seed": run["seed"], "selected_step": best["step"], "checkpoints": figures,
-              "baseline": baseline}
+    report = {"run_dir": run["dir"], "seed": run["seed"], "selected_step": best["step"],
+              "checkpoints": sorted(figures, key=lambda f: f["step"]), "baseline": baseline}
     with open(os.path.join(run["dir"], "selection.json"), "w") as f:
         strict_json.dump(report, f, indent=2)
     return report
@@ -115,6 +119,9 @@ def main(argv=None) -> list[dict]:
     p.add_argument("--baseline", default=TUNED_LOS, help="the yardstick (los:LOOKAHEAD_M,KP; default the tuned LOS)")
     p.add_argument("--suite", default="full", choices=("full", "short", "tiny"),
                    help="the suite to choose on (full; short and tiny for tests)")
+    p.add_argument("--newest-first", action="store_true",
+                   help="from the newest checkpoint back, stopping at the first that meets all five targets (the "
+                        "same choice; the older ones are not evaluated)")
     args = p.parse_args(argv)
     if not os.path.isdir(args.runs):
         raise InputError(f"--runs {args.runs!r}: expected a sweep or a folder of run directories")
@@ -125,7 +132,7 @@ def main(argv=None) -> list[dict]:
     cases = suite_of(args.suite, cfg)
     rows_baseline, _ = evaluate({"los": args.baseline}, cases, cfg)
     baseline = summarise(rows_baseline)[0]
-    reports = [select_run(r, cases, cfg, baseline, rows_baseline) for r in runs]
+    reports = [select_run(r, cases, cfg, baseline, rows_baseline, args.newest_first) for r in runs]
     for r in reports:
         chosen = next(f for f in r["checkpoints"] if f["step"] == r["selected_step"])
         print(f"seed {r['seed']}: step {r['selected_step']} ({chosen['met']}/5 suite targets met); every "

@@ -37,3 +37,36 @@ def test_select_exports_every_checkpoint_and_copies_the_chosen_one(tmp_path):
     card = json.loads((run / "selected.json").read_text())
     assert card["training"]["checkpoint_step"] == report["selected_step"] and card["method"] == "residual_los"
     assert (run / "selected.onnx").stat().st_size > 0
+
+
+@pytest.mark.parametrize("met_by_step, evaluated", [
+    ({100: 5, 200: 5, 300: 4}, [300, 200]),       # the newest meets four: back to the next, which meets all five
+    ({100: 5, 200: 3, 300: 5}, [300]),            # the newest meets all five: nothing older is run
+    ({100: 4, 200: 3, 300: 2}, [300, 200, 100]),  # none meets all five: every one, the most met wins
+])
+def test_newest_first_makes_the_same_choice_and_stops_at_the_first_meeting_all_five(tmp_path, monkeypatch,
+                                                                                     met_by_step, evaluated):
+    run = tmp_path / "residual_los_s1"
+    (run / "checkpoints").mkdir(parents=True)
+    for step in met_by_step:
+        for suffix in (".zip", "_vecnormalize.pkl", ".onnx", ".json"):
+            (run / "checkpoints" / f"step_{step:09d}{suffix}").write_text(str(step))
+    ran = []
+
+    def fake_evaluate(controllers, cases, cfg):
+        (name,) = controllers
+        ran.append(int(name.split("@")[1]))
+        return [{"controller": name}], None
+
+    monkeypatch.setattr(select, "evaluate", fake_evaluate)
+    monkeypatch.setattr(select, "summarise", lambda rows: [{"cross_track_mean_m": 0.01}])
+    monkeypatch.setattr(select, "method_targets", lambda *a: _targets([1] * met_by_step[ran[-1]]
+                                                                      + [0] * (5 - met_by_step[ran[-1]])))
+    args = ({"dir": str(run), "method": "residual_los", "seed": 1}, [], None, {"cross_track_mean_m": 0.01}, [])
+    full = select.select_run(*args)
+    ran.clear()
+    (run / "selection.json").unlink()  # no reuse of the full scan's figures
+    quick = select.select_run(*args, newest_first=True)
+    assert ran == evaluated and quick["selected_step"] == full["selected_step"]
+    assert [c["step"] for c in quick["checkpoints"]] == sorted(evaluated)
+    assert (run / "selected.onnx").read_text() == str(full["selected_step"])
