@@ -107,6 +107,27 @@ def _mean_or_none(values):
     return float(np.mean(values)) if values else None
 
 
+def earlier_curves(out: str, items: list[str]) -> tuple[list[tuple], dict[str, dict]]:
+    """`LABEL=NEW LABEL` items: method LABEL's curve rows and summary from --out's learning_curves.csv and
+    learning_summary.json (an earlier round's, whose run directories are gone), renamed NEW LABEL so the figure
+    says which round they come from (another reward: their returns are not this round's)."""
+    if not items:
+        return [], {}
+    csv_path, json_path = (os.path.join(out, n) for n in ("learning_curves.csv", "learning_summary.json"))
+    rows = read_csv_columns(csv_path, {"method": str, "timesteps": int, "mean_episode_return": float, "seed": int},
+                            "the learning_curves.csv policies.curves writes")
+    summary = read_json(json_path, "the learning_summary.json policies.curves writes")
+    kept_rows, kept = [], {}
+    for item in items:
+        label, sep, new = item.partition("=")
+        if not sep or not new or label not in summary:
+            raise InputError(f"--earlier {item!r}: expected LABEL=NEW LABEL with LABEL a method of {json_path} "
+                             f"({', '.join(summary)})")
+        kept_rows += [(new, r["timesteps"], r["mean_episode_return"], r["seed"]) for r in rows if r["method"] == label]
+        kept[new] = summary[label]
+    return kept_rows, kept
+
+
 def main(argv=None) -> dict:
     p = OneLineParser(prog="python -m policies.curves", description=__doc__.split("\n")[0])
     p.add_argument("--runs", action="append", default=None, metavar="DIR[=TAG]",
@@ -115,7 +136,11 @@ def main(argv=None) -> dict:
                         f"(default {RUNS_DIR})")
     p.add_argument("--out", default=REPORTS_DIR)
     p.add_argument("--window", type=positive_int, default=WINDOW, help="timesteps per curve point")
+    p.add_argument("--earlier", action="append", default=[], metavar="LABEL=NEW LABEL",
+                   help="keep method LABEL of --out's current curves and summary (an earlier round's), renamed "
+                        "NEW LABEL, e.g. 'hierarchical=hierarchical (round 2)' (repeatable)")
     args = p.parse_args(argv)
+    kept_rows, kept = earlier_curves(args.out, args.earlier)
     runs = []
     for item in args.runs or [RUNS_DIR]:
         directory, _, tag = item.partition("=")
@@ -138,7 +163,8 @@ def main(argv=None) -> dict:
             s = read_json(run_summary, "the summary.json policies.train writes")
             fig.update(steps_per_s=s.get("steps_per_s"), wall_s=s.get("wall_s_total"))
         per_label.setdefault(run["label"], []).append(fig)
-    summary = {label: method_summary(figs) for label, figs in per_label.items()}
+    rows += kept_rows
+    summary = {label: method_summary(figs) for label, figs in per_label.items()} | kept
     with open(os.path.join(args.out, "learning_curves.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["method", "timesteps", "mean_episode_return", "seed"])
