@@ -179,36 +179,45 @@ def main(argv=None) -> dict:
 
 
 def plot(rows, png: str) -> None:
-    """Figure 2: per method the mean over seeds of the curve, the band between the seeds' min and max."""
+    """Figure 2: per method the mean over seeds of the curve, the band between the seeds' min and max; the runs
+    under the paper's reward in a panel of their own (their returns are another reward's)."""
     import matplotlib  # noqa: PLC0415 - heavy, optional (sim extra): only the plot needs it, Agg is chosen first
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415 - only after the backend is chosen
 
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
-    for i, method in enumerate(dict.fromkeys(r[0] for r in rows)):
-        mine = [r for r in rows if r[0] == method]
-        xs = sorted({r[1] for r in mine})
-        by_seed = {}
-        for r in mine:
-            by_seed.setdefault(r[3], {})[r[1]] = r[2]
-        ys = np.array([[c.get(x, np.nan) for x in xs] for c in by_seed.values()])
-        base, _, tag = method.partition(" (")  # "hierarchical (paper reward)": the method's colour, dashed
-        colour = COLOURS.get("hierarchical_randomized" if "randomised" in tag else base, f"C{i}")
-        style = "--" if tag and "randomised" not in tag else "-"
-        mean = np.nanmean(ys, axis=0)
-        ax.plot(np.array(xs) / 1e6, mean, color=colour, lw=1.4, ls=style,
-                label=f"{LABELS.get(base, base)}{' (' + tag if tag else ''} ({len(by_seed)} seeds)")
-        if len(by_seed) > 1:
-            ax.fill_between(np.array(xs) / 1e6, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0), color=colour, alpha=0.2)
-    ax.set_xlabel("timesteps (millions)")
-    ax.set_ylabel("mean episode return")
-    ax.set_title("Training: mean return of an episode (mean over seeds, band = min…max)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    methods = list(dict.fromkeys(r[0] for r in rows))
+    panels = [("the shipped reward", [m for m in methods if "paper reward" not in m]),
+              ("the paper's reward", [m for m in methods if "paper reward" in m])]
+    panels = [p for p in panels if p[1]]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 4.2), squeeze=False)
+    for ax, (title, mine) in zip(axes[0], panels, strict=True):
+        for method in mine:
+            _plot_method(ax, method, [r for r in rows if r[0] == method], methods.index(method))
+        ax.set_xlabel("timesteps (millions)")
+        ax.set_ylabel("mean episode return")
+        ax.set_title(f"Training under {title} (mean over seeds, band = min…max)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(png, dpi=90)
     plt.close(fig)
+
+
+def _plot_method(ax, method: str, mine: list[tuple], index: int) -> None:
+    xs = sorted({r[1] for r in mine})
+    by_seed = {}
+    for r in mine:
+        by_seed.setdefault(r[3], {})[r[1]] = r[2]
+    ys = np.array([[c.get(x, np.nan) for x in xs] for c in by_seed.values()])
+    base, _, tag = method.partition(" (")  # "hierarchical (round 2)": the method's colour, dashed
+    colour = COLOURS.get("hierarchical_randomized" if "randomised" in tag else base, f"C{index}")
+    variant = tag and not any(t in tag for t in ("paper reward", "randomised", "round"))
+    style = "--" if "round" in tag else ("-." if variant else "-")  # an earlier round; another weight
+    ax.plot(np.array(xs) / 1e6, np.nanmean(ys, axis=0), color=colour, lw=1.4, ls=style,
+            label=f"{LABELS.get(base, base)}{' (' + tag if tag else ''} ({len(by_seed)} seeds)")
+    if len(by_seed) > 1:
+        ax.fill_between(np.array(xs) / 1e6, np.nanmin(ys, axis=0), np.nanmax(ys, axis=0), color=colour, alpha=0.2)
 
 
 if __name__ == "__main__":
