@@ -34,6 +34,24 @@ def rank_key(s: dict) -> tuple:
     return (round(s["converged_frac"], 6), round(s["success_frac"], 6), -(s["cross_track_mean_m"] or 1e9))
 
 
+def targets_rank_key(s: dict) -> tuple:
+    """--by-targets: higher is better: more of issue 28's five suite targets met against the tuned LOS, then
+    closer tracking (a seed fast enough and as close as LOS beats one closer still but slower)."""
+    return (sum(t["met"] for t in s["targets"]), -(s["cross_track_mean_m"] or 1e9))
+
+
+def add_targets(per_seed: list[dict], cases, cfg, seed_rows: list[dict]) -> None:
+    """Each seed's five suite targets against the tuned LOS (policies.select's yardstick), in its figures."""
+    from policies.pareto import method_targets  # noqa: PLC0415 - only --by-targets needs it
+    from policies.select import TUNED_LOS  # noqa: PLC0415
+
+    los_rows, _ = evaluate({"los": TUNED_LOS}, cases, cfg)
+    los = summarise(los_rows)[0]
+    tagged = [{"suite": "full", **r} for r in seed_rows + los_rows]
+    for s in per_seed:
+        s["targets"] = method_targets(s["controller"], "full", tagged, [s], los, "los")
+
+
 def spread(per_seed: list[dict]) -> dict:
     out = {}
     for k in SPREAD_KEYS:
@@ -44,14 +62,14 @@ def spread(per_seed: list[dict]) -> dict:
     return out
 
 
-def evaluate_seeds(runs: list[dict], cases, cfg, policy_file: str = "policy.onnx") -> list[dict]:
+def evaluate_seeds(runs: list[dict], cases, cfg, policy_file: str = "policy.onnx") -> tuple[list[dict], list[dict]]:
     controllers = {f"{r['label']}#s{r['seed']}": os.path.join(r["dir"], policy_file) for r in runs}
     missing = [p for p in controllers.values() if not os.path.exists(p)]
     if missing:
         raise InputError(f"{missing[0]}: no exported policy (policies.train exports one at the end of a run)")
     rows, _ = evaluate(controllers, cases, cfg)
     by_name = {s["controller"]: s for s in summarise(rows)}
-    return [{"seed": r["seed"], "run_dir": r["dir"], **by_name[f"{r['label']}#s{r['seed']}"]} for r in runs]
+    return [{"seed": r["seed"], "run_dir": r["dir"], **by_name[f"{r['label']}#s{r['seed']}"]} for r in runs], rows
 
 
 def ship(method: str, best: dict, out_name: str, policy_file: str = "policy.onnx") -> str:
@@ -101,6 +119,9 @@ def main(argv=None) -> dict:
     p.add_argument("--no-copy", action="store_true", help="only evaluate and report, ship nothing")
     p.add_argument("--policy-file", default="policy.onnx",
                    help="each run's policy to weigh: policy.onnx (the end of training) or selected.onnx (policies.select)")
+    p.add_argument("--by-targets", action="store_true",
+                   help="rank the seeds by issue 28's five suite targets against the tuned LOS, then cross-track "
+                        "(the residual's rule) instead of converged, reached, cross-track")
     p.add_argument("--out", default=REPORTS_DIR)
     args = p.parse_args(argv)
     output_dir(args.out, "--out")
@@ -116,8 +137,10 @@ def main(argv=None) -> dict:
     report = {}
     for out_name in dict.fromkeys(name for _, name in groups):
         runs = [r for r, name in groups if name == out_name]
-        per_seed = evaluate_seeds(runs, cases, cfg, args.policy_file)
-        best = max(per_seed, key=rank_key)
+        per_seed, rows = evaluate_seeds(runs, cases, cfg, args.policy_file)
+        if args.by_targets:
+            add_targets(per_seed, cases, cfg, rows)
+        best = max(per_seed, key=targets_rank_key if args.by_targets else rank_key)
         report[out_name] = {"seeds": per_seed, "spread": spread(per_seed), "shipped_seed": best["seed"]}
         if not args.no_copy:
             print(f"{out_name}: seed {best['seed']} shipped as "

@@ -70,3 +70,16 @@ def test_newest_first_makes_the_same_choice_and_stops_at_the_first_meeting_all_f
     assert ran == evaluated and quick["selected_step"] == full["selected_step"]
     assert [c["step"] for c in quick["checkpoints"]] == sorted(evaluated)
     assert (run / "selected.onnx").read_text() == str(full["selected_step"])
+
+
+def test_ship_by_targets_prefers_a_seed_meeting_every_target_to_a_closer_one_missing_one():
+    """The residual's seed rule (policies.ship --by-targets): the five targets first, then the tracking; the
+    default rule (converged, reached, then tracking) would take the closer seed that is too slow."""
+    from policies import ship
+
+    fast = {"seed": 1, "converged_frac": 1.0, "success_frac": 1.0, "cross_track_mean_m": 0.0102,
+            "targets": _targets([1, 1, 1, 1, 1])}
+    slow = {"seed": 2, "converged_frac": 1.0, "success_frac": 1.0, "cross_track_mean_m": 0.0091,
+            "targets": _targets([1, 1, 1, 0, 1])}
+    assert max([slow, fast], key=ship.targets_rank_key)["seed"] == 1
+    assert max([slow, fast], key=ship.rank_key)["seed"] == 2
