@@ -107,8 +107,9 @@ train: install
 # and the randomised policy.
 PAPER_SETTINGS := --set observation.layout=paper --set sim.start=paper --set reward.r_p_full_speed_m_s=0 \
 	--set reward.c_target=0 --set reward.c_p_fine=0 --set sim.episode_max_s=40
-# The shipped controller, the residual on LOS, is trained with twice the precision weight (docs/training.md);
-# under the shipped reward it is Figure 2's third method.
+# The shipped controller, the residual on LOS, is trained with twice the precision weight (docs/training.md), its
+# checkpoint and seed chosen on the suite by issue 28's targets (train-all); under the shipped reward it is Figure
+# 2's third method.
 sweep: install
 	$(PY) -m policies.sweep --methods residual_los --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/residual --set reward.c_p_fine=2
 	$(PY) -m policies.sweep --methods hierarchical,hierarchical_no_head_penalty --seeds $(SEEDS) --timesteps 1000000 --out $(SWEEP)/shipped
@@ -120,7 +121,8 @@ sweep: install
 
 train-all: sweep  ## the sweep, the best seed of each method shipped (chosen on the suite), then the report
 	$(PY) -m policies.ship --sweep $(SWEEP)/shipped --randomised $(SWEEP)/randomised
-	$(PY) -m policies.ship --sweep $(SWEEP)/residual
+	$(PY) -m policies.select --runs $(SWEEP)/residual --method residual_los --newest-first
+	$(PY) -m policies.ship --sweep $(SWEEP)/residual --policy-file selected.onnx --by-targets
 	$(MAKE) evaluate
 
 # make tensorboard: the training curves of every run under RUNS (policies.train writes tb/ in each run folder;
@@ -132,17 +134,21 @@ tensorboard: install
 
 CURVE_RUNS = $(if $(wildcard $(SWEEP)/shipped),--runs $(SWEEP)/shipped) \
 	$(if $(wildcard $(SWEEP)/residual_shipped_reward),--runs $(SWEEP)/residual_shipped_reward) \
+	$(if $(wildcard $(SWEEP)/residual),--runs "$(SWEEP)/residual=c_p_fine 2") \
 	$(if $(wildcard $(SWEEP)/paper),--runs "$(SWEEP)/paper=paper reward") \
 	$(if $(wildcard $(SWEEP)/randomised),--runs "$(SWEEP)/randomised=randomised")
 evaluate: install  ## learning curves (when the sweep's runs are here), the evaluation suite, the robustness matrix, the report (policies/reports/)
 	$(if $(strip $(CURVE_RUNS)),$(PY) -m policies.curves $(CURVE_RUNS),@echo "no runs in $(SWEEP): learning curves kept as committed")
 	$(PY) -m policies.evaluate
-	$(if $(wildcard $(SWEEP)/residual),$(PY) -m policies.pareto --learned residual_los=$(SWEEP)/residual \
+	$(if $(wildcard $(SWEEP)/residual),$(PY) -m policies.pareto --learned residual_los+fine=$(SWEEP)/residual \
+		$(if $(wildcard $(SWEEP)/residual/runs/*/selected.onnx),--learned residual_los+fine+selected=$(SWEEP)/residual@selected.onnx) \
 		$(foreach m,hierarchical end_to_end,--learned $(m)=$(SWEEP)/shipped) \
-		$(if $(wildcard $(SWEEP)/residual_shipped_reward),--learned residual_los+shipped_reward=$(SWEEP)/residual_shipped_reward) \
+		$(if $(wildcard $(SWEEP)/residual_shipped_reward),--learned residual_los=$(SWEEP)/residual_shipped_reward) \
 		--harness residual_los=policies/residual_los.onnx --harness los=los)
-	$(PY) -m policies.robustness
+	$(PY) -m policies.robustness $(ROBUSTNESS_ARGS)
 	$(PY) -m policies.report
 
+# the shipped controller against the tuned LOS (docs/baselines.md: Δ 0.2 m, k_p 0.3), issue 28's yardstick
+ROBUSTNESS_ARGS ?= --controller residual_los --controller los=los:0.2,0.3
 robustness: install  ## the suite under each perturbation knob's range edges (docs/robustness.md; ~10-15 min on 2 cores)
 	$(PY) -m policies.robustness $(ROBUSTNESS_ARGS)
