@@ -140,10 +140,10 @@ CURVE_RUNS = $(if $(wildcard $(SWEEP)/shipped),--runs $(SWEEP)/shipped) \
 evaluate: install  ## learning curves (when the sweep's runs are here), the evaluation suite, the robustness matrix, the report (policies/reports/)
 	$(if $(strip $(CURVE_RUNS)),$(PY) -m policies.curves $(CURVE_RUNS),@echo "no runs in $(SWEEP): learning curves kept as committed")
 	$(PY) -m policies.evaluate
-	$(if $(wildcard $(SWEEP)/residual),$(PY) -m policies.pareto --learned residual_los+fine=$(SWEEP)/residual \
-		$(if $(wildcard $(SWEEP)/residual/runs/*/selected.onnx),--learned residual_los+fine+selected=$(SWEEP)/residual@selected.onnx) \
+	$(if $(wildcard $(SWEEP)/residual),$(PY) -m policies.pareto --learned residual_los=$(SWEEP)/residual \
+		$(if $(wildcard $(SWEEP)/residual/runs/*/selected.onnx),--learned residual_los+selected=$(SWEEP)/residual@selected.onnx) \
 		$(foreach m,hierarchical end_to_end,--learned $(m)=$(SWEEP)/shipped) \
-		$(if $(wildcard $(SWEEP)/residual_shipped_reward),--learned residual_los=$(SWEEP)/residual_shipped_reward) \
+		$(if $(wildcard $(SWEEP)/residual_shipped_reward),--learned residual_los+shipped_reward=$(SWEEP)/residual_shipped_reward) \
 		--harness residual_los=policies/residual_los.onnx --harness los=los)
 	$(PY) -m policies.robustness $(ROBUSTNESS_ARGS)
 	$(PY) -m policies.report

@@ -56,12 +56,11 @@ LABELS = {"hierarchical": "hierarchical PPO", "end_to_end": "end-to-end PPO",
           "end_to_end_sampled": "end-to-end, sampled (training policy)", "los_textbook": "LOS, textbook (Δ 1 m)",
           "hierarchical_randomized": "hierarchical, randomised training", "residual_los": "residual on LOS",
           "residual_los+selected": "residual on LOS, checkpoint chosen on the suite",
-          "residual_los+fine": "residual on LOS, precision weight c_p_fine 2",
-          "residual_los+fine+selected": "residual on LOS, c_p_fine 2, checkpoint chosen on the suite"}
+          "residual_los+shipped_reward": "residual on LOS, shipped reward (c_p_fine 1)"}
 COLOURS = {"hierarchical": "tab:red", "end_to_end": "tab:blue", "hierarchical_no_head_penalty": "tab:orange",
            "los": "tab:green", "end_to_end_sampled": "tab:pink", "los_textbook": "tab:olive",
            "hierarchical_randomized": "tab:brown", "residual_los": "tab:purple", "residual_los+selected": "black",
-           "residual_los+fine": "tab:cyan", "residual_los+fine+selected": "tab:gray"}
+           "residual_los+shipped_reward": "tab:cyan"}
 
 
 @dataclasses.dataclass(frozen=True)
