@@ -2,8 +2,9 @@
 
     python -m policies.report          # reads policies/reports/*.json and policies/runs/*/summary.json
 
-Writes policies/reports/README.md and puts each shipped policy's evaluation figures (and the measured training
-speed) into its model card (ONNX metadata and the JSON beside it).
+Writes policies/reports/README.md (with `findings.md`, the round's reading of the figures, written by hand, after
+issue 28's targets) and puts each shipped policy's evaluation figures (and the measured training speed) into its
+model card (ONNX metadata and the JSON beside it).
 """
 from __future__ import annotations
 
@@ -142,6 +143,10 @@ def render(learning: dict, evaluation: dict, tables_md: str | None, bench: dict 
     for name, measured, ok in targets(learning, evaluation or {}, bench):
         lines.append(f"| {name} | {measured} | {'–' if ok is None else ('yes' if ok else '**no**')} |")
     lines += pareto_lines(pareto)
+    findings = os.path.join(REPORTS_DIR, "findings.md")
+    if os.path.exists(findings):  # the round's reading of the figures, written by hand beside the generated tables
+        with open(findings) as f:
+            lines += ["", f.read().strip()]
     lines += ["", "## Training", "", "![learning curves](learning_curves.png)", "",
               ("| method | seeds | timesteps | final return (mean ± sd over seeds) | min … max | steps to 90 % of it | "
                "training steps/s | wall time per run |"), "|---|---|---|---|---|---|---|---|"]
