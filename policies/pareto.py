@@ -8,7 +8,7 @@ method (`--learned LABEL=DIR[@FILE]`: that method's runs with a policy.onnx, or 
 of run directories, LABEL = METHOD or METHOD+TAG, e.g. `residual_los+selected=DIR@selected.onnx` for the
 checkpoints policies.select chose; shown as mean ± sd
 over the seeds). Suites: `full` (the evaluation suite, the one everything is tuned and selected on) and
-`heldout` (drawn from policies.evaluate.HELD_OUT_SEED, never selected on, plus issue 28's starts), reported
+`heldout` (drawn from policies.suite.HELD_OUT_SEED, never selected on, plus issue 28's starts), reported
 apart. Per suite, per path kind and over the hard starts: median time to target and mean cross-track after
 convergence. The tuned LOS is the grid's setting with the best cross-track on the suite (mean of the three
 kinds' means) among those converging and reaching the target on every run; the issue's targets are checked
