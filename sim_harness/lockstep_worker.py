@@ -14,9 +14,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from firmware_py.localization.estimator import GateStats, PosePrior
+from firmware_py.localization.estimator import PosePrior
 from firmware_py.localization.localizer import Localizer, Located
-from firmware_py.localization.worker import Job
+from firmware_py.localization.worker import Job, LocalizerFront
 from sim_harness.compute_costs import CostModel
 
 
@@ -28,31 +28,18 @@ class _Run:
     ready_s: float = 0.0
 
 
-class LockstepWorker:
+class LockstepWorker(LocalizerFront):
     """The daemon's Localizer seam, as the worker thread behaves, on the simulated clock; see the module."""
 
     def __init__(self, localizer: Localizer, clock_now: Callable[[], float], compute_scale: float,
                  costs: CostModel):
-        self.localizer, self.pan, self.clock_now = localizer, localizer.pan, clock_now
+        super().__init__(localizer)
+        self.clock_now = clock_now
         self.scale, self.costs = float(compute_scale), costs
         self._running: _Run | None = None
         self._pending: Job | None = None
         self._ready: list[_Run] = []
-        self.handed_over = self.dropped_stale = 0
         self.placement = "lock-step (modelled)"
-        self.last_job: Job | None = None
-
-    @property
-    def last_detections(self) -> list:
-        return self.localizer.last_detections
-
-    def last_detection_ids(self) -> list[int]:
-        return self.localizer.last_detection_ids()
-
-    @property
-    def gate(self) -> GateStats:
-        """The fix gate's counts (the localiser's estimator, on the worker's side: read them as a summary)."""
-        return self.localizer.gate
 
     def start(self) -> None:
         self.localizer.warm_up()

@@ -70,7 +70,7 @@ def test_pacer_reports_lateness_and_spins_the_last_stretch():
     start = clk.t
     late_ms = spin.wait()
     assert clk.sleeps == pytest.approx([start + 0.019])  # slept to 1 ms before the deadline, then polled
-    assert late_ms < 0.05  # on time to the clock's resolution, though the sleep woke 0.3 ms late
+    assert late_ms < 0.05  # wall-clock ok: a ManualClock; on time to its resolution, though the sleep woke 0.3 ms late
 
 
 def test_pan_history_interpolates_at_the_exposure_time():
@@ -179,7 +179,7 @@ def test_tick_cpu_time_leaves_out_waiting(tmp_path, spin):
     wall, cpu = d.stats.compute, d.stats.compute_cpu
     assert cpu.n == wall.n == 30
     if spin:
-        assert cpu.max_ms >= 5.0 and wall.max_ms >= 5.0
+        assert cpu.max_ms >= 5.0 and wall.max_ms >= 5.0  # wall-clock ok: lower bounds a busy machine only raises
     else:
-        assert wall.max_ms >= 20.0
+        assert wall.max_ms >= 20.0  # wall-clock ok: a 20 ms sleep, a lower bound a busy machine only raises
         assert cpu.max_ms < 10.0  # the 20 ms asleep is not the tick's CPU (its own work: well under a ms)

@@ -4,7 +4,7 @@
   fault: the twins' last received bytes are the straight pose and the pan's safe angle on the tick of the bug,
   the event log has the stage and the traceback, the telemetry reads back, the summary says `internal`.
 - Every fault kind of docs/faults.md runs against the shipped policy (test_faults.py runs them with LOS).
-- policy_nan with a policy of the shipped (heading_preview) layout and one of the paper's layout.
+- policy_nan with the shipped policy (its layout, residual_los) and one of the paper's layout.
 - The telemetry writer's thread failing leaves the robot driving, and the run says so.
 
 Runs are short: the body is straightened for 0.5 s instead of 2 (FOLLOW from 0.52 s), faults at 1.0 s.

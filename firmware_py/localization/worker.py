@@ -67,22 +67,13 @@ def place_thread(cpus: Sequence[int]) -> str:
     return "; ".join([f"cpus {where}", *notes])
 
 
-class LocalizationWorker:
-    """The daemon's Localizer seam (firmware_py/daemon/seams.py) with the work on a thread; see the module."""
+class LocalizerFront:
+    """What a worker (this thread, or the harness's lock-step one) passes through from the localiser it runs:
+    the pan's owner and what the loop reads back; written once for both."""
 
-    def __init__(self, localizer: Localizer, clock_now: Callable[[], float], compute_scale: float = 1.0,
-                 cpus: Sequence[int] = ()):
-        self.localizer, self.pan, self.clock_now = localizer, localizer.pan, clock_now
-        self.stretch = ComputeStretch(compute_scale)  # K× the worker's stages (compute_scale.py)
-        self.cpus = tuple(cpus)
-        self._cond = threading.Condition()
-        self._job: Job | None = None
-        self._done: list[tuple[Job, Located | Exception]] = []
-        self._stop = False
-        self._thread: threading.Thread | None = None
-        self._start_error: BaseException | None = None
+    def __init__(self, localizer: Localizer):
+        self.localizer, self.pan = localizer, localizer.pan
         self.handed_over = self.dropped_stale = 0
-        self.placement = ""  # where the thread runs (place_thread)
         self.last_job: Job | None = None  # the job of the last result the loop took
 
     @property
@@ -96,6 +87,24 @@ class LocalizationWorker:
     def gate(self) -> GateStats:
         """The fix gate's counts (the localiser's estimator, on the worker's side: read them as a summary)."""
         return self.localizer.gate
+
+
+class LocalizationWorker(LocalizerFront):
+    """The daemon's Localizer seam (firmware_py/daemon/seams.py) with the work on a thread; see the module."""
+
+    def __init__(self, localizer: Localizer, clock_now: Callable[[], float], compute_scale: float = 1.0,
+                 cpus: Sequence[int] = ()):
+        super().__init__(localizer)
+        self.clock_now = clock_now
+        self.stretch = ComputeStretch(compute_scale)  # K× the worker's stages (compute_scale.py)
+        self.cpus = tuple(cpus)
+        self._cond = threading.Condition()
+        self._job: Job | None = None
+        self._done: list[tuple[Job, Located | Exception]] = []
+        self._stop = False
+        self._thread: threading.Thread | None = None
+        self._start_error: BaseException | None = None
+        self.placement = ""  # where the thread runs (place_thread)
 
     # ------------------------------------------------------------------------------------------ lifecycle
     def start(self) -> None:
